@@ -1,7 +1,7 @@
 """The emulated dVRK on its real transports, with the production controller attached.
 
 Assembly only: one pybullet world with both PSMs, each behind its own python-can
-virtual bus; one TCP server per sigma.7 on 127.0.0.1 with the controller's real
+bus (in-process); one TCP server per sigma.7 on 127.0.0.1 with the controller's real
 `Sigma7Client` connected to it; the controller built exactly as the lab builds it.
 `Rig.tick(now, period, hands)` advances every part by one lock-step tick.
 """
@@ -122,8 +122,14 @@ class Rig:
         self.world.close()
 
 
-def build_rig(scenario: Scenario, seed: int, start_joints: dict[int, np.ndarray]) -> Rig:
+def build_rig(
+    scenario: Scenario, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep"
+) -> Rig:
     """Start every emulator, then build the controller from a bench file that points at them.
+
+    The joint buses are python-can buses of `bus_interface`: the in-process lock-step bus
+    by default (firmware_io/lockstep_bus.py: python-can's `virtual` semantics without its
+    per-frame deep copy), or `virtual` itself; both carry the same bytes.
 
     The controller is built by `controller.bench.build_controller`, the same path the lab
     takes with its own bench file: only the addresses and the bus interface differ.
@@ -136,7 +142,7 @@ def build_rig(scenario: Scenario, seed: int, start_joints: dict[int, np.ndarray]
     run_id = next(_channel_ids)
     for arm, (side, name) in PAIRS.items():
         channel = f"ciac-run{run_id}-psm{arm}"
-        device_bus = can.Bus(interface="virtual", channel=channel, fd=True)
+        device_bus = can.Bus(interface=bus_interface, channel=channel, fd=True)
         device_buses.append(device_bus)
         stretch = CableStretch(CableStretchConfig(seed=seed * 10 + arm))
         emulated[arm] = EmulatedPsm(world, arm, device_bus, cable_stretch=stretch)
@@ -146,7 +152,7 @@ def build_rig(scenario: Scenario, seed: int, start_joints: dict[int, np.ndarray]
         servers[arm] = server
         masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port, watchdog=scenario.controller.watchdog)
         T_camera_psm = np.linalg.inv(scene.T_world_camera) @ scene.T_world_psm(arm)
-        psms[name] = PsmCanConfig(backend="psm-can", bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
+        psms[name] = PsmCanConfig(backend="psm-can", bus=CanBusConfig(interface=bus_interface, channel=channel, fd=True),
                                   R_camera_psm=T_camera_psm[:3, :3].tolist())
     bench = BenchConfig(name=scenario.name, masters=masters, psms=psms, teleop=TeleopSettings(
         scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
