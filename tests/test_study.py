@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from harness.commands.study import summarise
+from harness.study.statistics import summarise_reaching as summarise
 
 
 def _run(controller, seed, trials, reaches):

@@ -1,113 +1,128 @@
-"""`ciac-harness study reaching`: the paper's target-reaching study (Table II) in simulation.
+"""`ciac-harness study reaching|suture`: the paper's two user studies with simulated participants.
 
-Each simulated participant is one operator seed; every participant runs the task with
-both controllers. The figures are the mean reach + insert time per entry point and in
-total, per controller, and a Wilcoxon rank-sum test between the controllers' trial times
-(the paper: p = 0.004, 61.9 +- 39.6 s traditional against 36.1 +- 15.4 s C-IAC).
-`--jobs N` runs participants in parallel processes.
+reaching (Table II): `--participants N` operator seeds, each under both controllers;
+Wilcoxon rank-sum between the controllers (the paper: 61.9 +- 39.6 s traditional,
+36.1 +- 15.4 s C-IAC, p = 0.004).
+
+suture (Table III): 7 novices, 1 intermediate, 1 expert (`--novices/--intermediates/
+--experts`), each suturing with both controllers; Wilcoxon signed-rank for the novices.
+`--model PATH` is the recogniser C-IAC runs, to be trained on traditional recordings of
+an operator who is not a participant (`ciac-harness dataset --seed 1001 ...`, then
+`ciac-harness train ... --final`). `--quick` is a small version for a person to try
+(3 novices, one throw each); the full study is a long run, not CI.
+
+Both write a report folder (`--out`): summary.md with the paper's table beside the
+harness's, results.json and the figures. `--jobs N` runs participants in parallel.
 """
 from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
+import sys
 from pathlib import Path
 
-import numpy as np
-from scipy import stats
-
 from harness.report import write_atomic
+from harness.study.jobs import run_jobs
+from harness.study.reaching import reaching_jobs, run_reaching
+from harness.study.report import write_reaching_report, write_suture_report
+from harness.study.statistics import summarise_reaching, summarise_suture
+from harness.study.suture import SutureJob, roster, run_suture_job, suture_jobs, without_arrays
+from harness.study.tables import novice_tests, table_ii, table_iii
 
-CONTROLLERS = ("traditional", "ciac")
-PAPER = {"traditional": (61.9, 39.6), "ciac": (36.1, 15.4)}
+QUICK = {"novices": 3, "intermediates": 0, "experts": 0, "throws": 1}
+FULL = {"novices": 7, "intermediates": 1, "experts": 1, "throws": None}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("study", help="rerun a user study of the paper with simulated participants")
-    parser.add_argument("which", choices=["reaching"], help="reaching: the target-reaching study (Table II)")
-    parser.add_argument("--participants", type=int, default=8)
-    parser.add_argument("--first-seed", type=int, default=1)
-    parser.add_argument("--scenario", default="target-reaching")
-    parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--json", type=Path, default=None)
-    parser.set_defaults(func=main)
+    which = parser.add_subparsers(dest="which", required=True)
+
+    reaching = which.add_parser("reaching", help="the target-reaching study (Table II)")
+    reaching.add_argument("--participants", type=int, default=8)
+    reaching.add_argument("--first-seed", type=int, default=1)
+    reaching.add_argument("--scenario", default="target-reaching")
+    reaching.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    reaching.add_argument("--out", type=Path, default=Path("reports/study-reaching"), help="report folder")
+    reaching.add_argument("--json", type=Path, default=None, help="also write runs and summary here")
+    reaching.set_defaults(func=main_reaching)
+
+    suture = which.add_parser("suture", help="the four-throw suture study (Table III)")
+    suture.add_argument("--novices", type=int, help=f"default {FULL['novices']} ({QUICK['novices']} with --quick)")
+    suture.add_argument("--intermediates", type=int, help=f"default {FULL['intermediates']} (0 with --quick)")
+    suture.add_argument("--experts", type=int, help=f"default {FULL['experts']} (0 with --quick)")
+    suture.add_argument("--throws", type=int, help="throws per suture (default: the scenario's; 1 with --quick)")
+    suture.add_argument("--quick", action="store_true", help="a small version: 3 novices, one throw each")
+    suture.add_argument("--first-seed", type=int, default=1, help="participants take consecutive seeds from here")
+    suture.add_argument("--scenario", default="four-throw-suture")
+    suture.add_argument("--model", type=Path, help="recogniser for C-IAC (.srm), trained on a non-participant")
+    suture.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    suture.add_argument("--out", type=Path, default=Path("reports/study-suture"), help="report folder")
+    suture.add_argument("--keep-runs", action="store_true", help="also keep each run's own folder under OUT/runs/")
+    suture.add_argument("--json", type=Path, default=None, help="also write runs and summary here")
+    suture.set_defaults(func=main_suture)
 
 
-def _one(job: tuple[str, int, str]) -> dict:
-    from harness.runner import run_scenario
-    from harness.scenarios import load_scenario
-
-    scenario_name, seed, controller = job
-    result = run_scenario(load_scenario(scenario_name), seed=seed, controller=controller)
-    return {
-        "seed": seed,
-        "controller": controller,
-        "completed": result.completed,
-        "trial_times_s": [e.trial_time_s for e in result.entry_points],
-        "reach_times_s": [e.reach_time_s for e in result.entry_points],
-        "success": [e.success for e in result.entry_points],
-        "wall_s": result.wall_time_s,
-        "sim_s": result.sim_time_s,
-    }
-
-
-def _times(rows: list[dict], key: str) -> np.ndarray:
-    return np.array([[np.nan if t is None else t for t in r[key]] for r in rows], dtype=float)
-
-
-def summarise(runs: list[dict]) -> dict:
-    """Per controller: mean and std of trial and reach times (per entry point and overall),
-    and a rank-sum test between the controllers for each."""
-    out: dict = {"controllers": {}}
-    pooled: dict[str, dict[str, np.ndarray]] = {"trial_times_s": {}, "reach_times_s": {}}
-    for controller in CONTROLLERS:
-        rows = [r for r in runs if r["controller"] == controller]
-        row: dict = {"participants": len(rows), "completed": sum(r["completed"] for r in rows),
-                     "success_rate": float(np.mean([s for r in rows for s in r["success"]])),
-                     "paper_mean_std_s": PAPER[controller]}
-        for key, name in (("trial_times_s", "total"), ("reach_times_s", "reach")):
-            times = _times(rows, key)
-            flat = times[np.isfinite(times)]
-            pooled[key][controller] = flat
-            row[f"{name}_per_entry_mean_s"] = np.nanmean(times, axis=0).tolist()
-            row[f"{name}_mean_s"] = float(flat.mean()) if flat.size else None
-            row[f"{name}_std_s"] = float(flat.std(ddof=1)) if flat.size > 1 else None
-        out["controllers"][controller] = row
-    for key, name in (("trial_times_s", "ranksum"), ("reach_times_s", "ranksum_reach")):
-        if all(pooled[key][c].size for c in CONTROLLERS):
-            test = stats.ranksums(pooled[key]["traditional"], pooled[key]["ciac"])
-            out[name] = {"statistic": float(test.statistic), "p_value": float(test.pvalue)}
-    if "ranksum" in out:
-        out["ranksum"]["paper_p"] = 0.004
-    return out
-
-
-def print_summary(summary: dict) -> None:
-    print("| controller | participants | entry 1 | entry 2 | entry 3 | entry 4 | reach + insert (s) | paper (s) "
-          "| reach only (s) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for controller, row in summary["controllers"].items():
-        entries = " | ".join(f"{m:.1f}" for m in row["total_per_entry_mean_s"])
-        total = f"{row['total_mean_s']:.2f} +- {row['total_std_s']:.2f}" if row["total_std_s"] is not None else "-"
-        reach = f"{row['reach_mean_s']:.2f} +- {row['reach_std_s']:.2f}" if row["reach_std_s"] is not None else "-"
-        paper = "{:.1f} +- {:.1f}".format(*row["paper_mean_std_s"])
-        print(f"| {controller} | {row['participants']} | {entries} | {total} | {paper} | {reach} |")
-    for name, what in (("ranksum", "reach + insert"), ("ranksum_reach", "reach only")):
-        if name in summary:
-            rs = summary[name]
-            print(f"Wilcoxon rank-sum, traditional vs C-IAC, {what}: z = {rs['statistic']:.2f}, p = {rs['p_value']:.4f}")
-    print("(paper, Table II, reach and precise insertion: p = 0.004)")
-
-
-def main(args: argparse.Namespace) -> int:
-    jobs = [(args.scenario, args.first_seed + i, c) for i in range(args.participants) for c in CONTROLLERS]
-    if args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            runs = list(pool.map(_one, jobs))
-    else:
-        runs = [_one(job) for job in jobs]
-    summary = summarise(runs)
-    print_summary(summary)
+def main_reaching(args: argparse.Namespace) -> int:
+    try:
+        jobs = reaching_jobs(args.scenario, args.participants, args.first_seed)
+        runs = run_jobs(run_reaching, jobs, args.jobs)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    summary = summarise_reaching(runs)
+    meta = {"participants": args.participants, "first_seed": args.first_seed, "scenario": args.scenario}
+    write_reaching_report(runs, summary, args.out, meta)
+    print(table_ii(summary))
+    print(f"\nreport in {args.out}/")
     if args.json:
         write_atomic(args.json, json.dumps({"runs": runs, "summary": summary}, indent=2).encode())
     return 0
+
+
+def _counts(args: argparse.Namespace) -> dict[str, int | None]:
+    base = QUICK if args.quick else FULL
+    return {k: base[k] if getattr(args, k) is None else getattr(args, k) for k in base}
+
+
+def _progress(job: SutureJob, run: dict) -> None:
+    perp = run["push_perpendicularity_deg"].get("mean")
+    acc = run["online_accuracy"]
+    print(f"{job.participant.name:>3} {job.participant.skill:<12} {job.controller:<11} "
+          f"{'completed' if run['completed'] else 'NOT completed'} {run['throws_completed']} throws, "
+          f"{run['total_time_s']:.1f} s, Push perpendicularity "
+          f"{'-' if perp is None else f'{perp:.1f}'} deg, online accuracy "
+          f"{'-' if acc is None else f'{100 * acc:.1f} %'}, {run['real_time_factor']:.2f}x real time", flush=True)
+
+
+def main_suture(args: argparse.Namespace) -> int:
+    counts = _counts(args)
+    try:
+        if args.model is not None:
+            from controller.recognition.model import load_model
+            load_model(args.model)  # a clear error now rather than in every worker
+        people = roster(counts["novices"], counts["intermediates"], counts["experts"], args.first_seed)
+        if args.throws is not None and args.throws < 1:
+            raise ValueError(f"--throws must be at least 1, got {args.throws}")
+        jobs = suture_jobs(args.scenario, people, args.model, counts["throws"],
+                           args.out / "runs" if args.keep_runs else None)
+    except ValueError as exc:  # ModelFileError is a ValueError too
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.model is None:
+        print("note: no --model; C-IAC uses the suture runner's default surgeme source", file=sys.stderr)
+    print(f"{len(people)} participants x 2 controllers = {len(jobs)} runs, {args.jobs} at a time", flush=True)
+    runs = run_jobs(run_suture_job, jobs, args.jobs, on_done=_progress)
+    summary = summarise_suture(runs)
+    meta = {"participants": {s: counts[f"{s}s"] for s in ("novice", "intermediate", "expert")},
+            "throws": counts["throws"] or "the scenario's", "first_seed": args.first_seed,
+            "scenario": args.scenario, "model": None if args.model is None else str(args.model)}
+    write_suture_report(runs, summary, args.out, meta)
+    print()
+    print(table_iii(summary))
+    print()
+    print(novice_tests(summary))
+    print(f"\nreport in {args.out}/")
+    if args.json:
+        write_atomic(args.json, json.dumps({"runs": [without_arrays(r) for r in runs], "summary": summary},
+                                           indent=2).encode())
+    return 0 if all(r["completed"] for r in runs) else 1

@@ -1,0 +1,152 @@
+"""`ciac-harness dataset`: a labelled STITCHES-layout dataset from simulated suturing.
+
+`--operator expert|intermediate|novice --recordings N --out DIR [--seed S] [--jobs J]
+[--throws T]` runs N traditional-teleoperation sutures (operator seeds S, S+1, ...)
+and writes each as `DIR/Suture_<Operator><seed>.txt`: the 76 kinematic columns at
+20 Hz and the ground-truth surgeme the simulated operator was performing, as the
+paper's STITCHES recordings were made (traditional teleoperation only, so a model
+trained on them never saw C-IAC's assistance). The default seeds start at 1001, out
+of the study's participant range (1..9), so a model trained on the default dataset
+comes from an operator who is not a participant.
+
+Every file is written under a temporary name and renamed, then read back with the
+STITCHES reader and compared bit for bit, and the folder is loaded through the same
+`stitches:DIR` spec that `ciac-harness train --dataset stitches:DIR --folds 5` takes.
+`DIR/dataset.json` lists each recording's seed, rows, label counts and run figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.surgeme import Surgeme
+from harness.datasets import DatasetError, Recording
+from harness.datasets.labels import parse_label
+from harness.datasets.stitches import read_stitches, write_stitches
+from harness.report import write_atomic
+from harness.study.jobs import run_jobs
+from harness.training.data import load_dataset
+
+SKILLS = ("expert", "intermediate", "novice")
+DEFAULT_FIRST_SEED = 1001
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("dataset", help="record a labelled STITCHES-layout dataset from simulated sutures")
+    parser.add_argument("--operator", choices=SKILLS, required=True, help="skill level of the simulated operator")
+    parser.add_argument("--recordings", type=int, default=10)
+    parser.add_argument("--out", type=Path, required=True, help="folder for the *.txt recordings")
+    parser.add_argument("--seed", type=int, default=DEFAULT_FIRST_SEED, help="first operator seed")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    parser.add_argument("--throws", type=int, help="throws per recording (default: the scenario's)")
+    parser.add_argument("--scenario", default="four-throw-suture")
+    parser.set_defaults(func=main)
+
+
+def recording_name(operator: str, seed: int) -> str:
+    """`Suture_<Operator><seed>`: user and trial parse back as in JIGSAWS names."""
+    return f"Suture_{operator.capitalize()}{seed:04d}"
+
+
+def surgeme_labels(labels: Any) -> np.ndarray:
+    """Surgeme indices from ints, Surgeme members or surgeme names."""
+    values = list(labels)
+    if values and isinstance(values[0], str):
+        return np.array([int(parse_label(v, 2)) for v in values], dtype=np.int64)
+    out = np.array([int(v) for v in values], dtype=np.int64)
+    if out.size and (out.min() < 0 or out.max() >= len(Surgeme)):
+        raise ValueError(f"labels outside the {len(Surgeme)} surgemes: {sorted(set(out.tolist()))}")
+    return out
+
+
+def to_recording(operator: str, seed: int, kinematics: Any, labels: Any) -> Recording:
+    """A Recording of consecutive 20 Hz steps, named by `recording_name`."""
+    name = recording_name(operator, seed)
+    kin = np.asarray(kinematics, dtype=np.float64)
+    if not np.isfinite(kin).all():
+        raise ValueError(f"{name}: non-finite kinematics in {int((~np.isfinite(kin)).any(axis=1).sum())} rows")
+    return Recording(name, operator.capitalize(), f"{seed:04d}", kin, surgeme_labels(labels), np.arange(len(kin)))
+
+
+def record(job: tuple[str, str, int, int | None]) -> dict[str, Any]:
+    """One traditional-teleoperation suture: its 20 Hz kinematics and labels and its figures."""
+    from harness.scenarios import load_scenario
+    from harness.suture.runner import run_suture
+
+    scenario, operator, seed, throws = job
+    result = run_suture(load_scenario(scenario), seed, controller="traditional", skill=operator, throws=throws)
+    return {"name": recording_name(operator, seed), "operator": operator, "seed": seed, "kinematics": result.kinematics_20hz,
+            "labels": result.labels_20hz, "completed": bool(result.completed),
+            "throws_completed": int(result.throws_completed), "total_time_s": float(result.total_time_s),
+            "real_time_factor": float(result.real_time_factor)}
+
+
+def write_recording(out: Path, recording: Recording) -> Path:
+    """Write one recording atomically (the temporary name is not *.txt, so readers skip it)."""
+    path = out / f"{recording.name}.txt"
+    tmp = out / f".{recording.name}.partial"
+    write_stitches(tmp, recording)
+    os.replace(tmp, path)
+    return path
+
+
+def check_read_back(path: Path, recording: Recording) -> None:
+    """The STITCHES reader gives back exactly what was written, or a DatasetError."""
+    back = read_stitches(path)
+    if not (np.array_equal(back.kinematics, recording.kinematics) and np.array_equal(back.labels, recording.labels)):
+        raise DatasetError(f"{path}: reads back different from what was written")
+    if (back.user, back.trial) != (recording.user, recording.trial):
+        raise DatasetError(f"{path}: name parses as user {back.user!r} trial {back.trial!r}")
+
+
+def write_dataset(runs: list[dict[str, Any]], out: Path, meta: dict[str, Any]) -> dict[str, Any]:
+    """Write, read back and check every run; the manifest (also written as dataset.json)."""
+    out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for run in runs:
+        recording = to_recording(run["operator"], run["seed"], run["kinematics"], run["labels"])
+        path = write_recording(out, recording)
+        check_read_back(path, recording)
+        counts = np.bincount(recording.labels, minlength=len(Surgeme))
+        entries.append({"file": path.name, "rows": len(recording),
+                        "labels": {s.label: int(counts[s]) for s in Surgeme},
+                        **{k: v for k, v in run.items() if k not in ("kinematics", "labels", "name", "operator")}})
+    loaded, _ = load_dataset(f"stitches:{out}", 2)
+    manifest = {**meta, "recordings": entries, "folder_recordings": len(loaded)}
+    write_atomic(out / "dataset.json", json.dumps(manifest, indent=2).encode())
+    return manifest
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.recordings < 1:
+        print(f"error: --recordings must be at least 1, got {args.recordings}", file=sys.stderr)
+        return 2
+    jobs = [(args.scenario, args.operator, args.seed + i, args.throws) for i in range(args.recordings)]
+
+    def done(job: tuple, run: dict[str, Any]) -> None:
+        print(f"{run['name']}: {'completed' if run['completed'] else 'NOT completed'}, "
+              f"{run['throws_completed']} throws, {run['total_time_s']:.1f} s simulated, "
+              f"{len(run['labels'])} rows, {run['real_time_factor']:.2f}x real time", flush=True)
+
+    try:
+        runs = run_jobs(record, jobs, args.jobs, on_done=done)
+        manifest = write_dataset(runs, args.out, {"operator": args.operator, "controller": "traditional",
+                                                  "scenario": args.scenario, "throws": args.throws,
+                                                  "seeds": [j[2] for j in jobs]})
+    except (DatasetError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rows = sum(e["rows"] for e in manifest["recordings"])
+    print(f"wrote {len(runs)} recordings ({rows} rows at 20 Hz, {rows / 20:.0f} s) to {args.out}/, "
+          "each read back bit for bit by the STITCHES reader")
+    print(f"train with: ciac-harness train --dataset stitches:{args.out} --folds {min(5, len(runs))} --out MODEL_DIR")
+    incomplete = [e["file"] for e in manifest["recordings"] if not e["completed"]]
+    if incomplete:
+        print(f"warning: not completed (written with the throws done): {', '.join(incomplete)}", file=sys.stderr)
+    return 0 if not incomplete else 1

@@ -1,0 +1,106 @@
+"""Tables II and III as Markdown, each figure beside the paper's, plus the tests and effects."""
+from __future__ import annotations
+
+from typing import Any
+
+from harness.study.paper import TABLE_II, TABLE_II_P, TABLE_III, TABLE_III_P, TABLE_III_ROWS
+from harness.study.statistics import CONTROLLERS, relative_change
+
+_NAMES = {"traditional": "Traditional", "ciac": "C-IAC"}
+
+
+def _ms(mean: float | None, std: float | None, digits: int = 2) -> str:
+    if mean is None:
+        return "-"
+    return f"{mean:.{digits}f}" if std is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _paper(cell: tuple[float, float | None] | None) -> str:
+    return "---" if cell is None else _ms(*cell)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:+.0f} %"
+
+
+def _p(test: dict[str, Any] | None) -> str:
+    if not test or test.get("p_value") is None:
+        return "-"
+    p = test["p_value"]
+    return f"{p:.4f}" if p >= 1e-3 else f"{p:.1e}"
+
+
+def table_ii(summary: dict[str, Any]) -> str:
+    """Table II: reach + insert time per entry point and in total (harness, then paper)."""
+    lines = ["| Controller | Entry point 1 | Entry point 2 | Entry point 3 | Entry point 4 | Total | Reach only |",
+             "|---|---|---|---|---|---|---|"]
+    for c in CONTROLLERS:
+        row = summary["controllers"].get(c)
+        if row is None:
+            continue
+        cells = [_ms(m, s) for m, s in zip(row["total_per_entry_mean_s"], row["total_per_entry_std_s"])]
+        lines.append(f"| {_NAMES[c]} (harness) | " + " | ".join(cells)
+                     + f" | {_ms(row['total_mean_s'], row['total_std_s'])} | {_ms(row['reach_mean_s'], row['reach_std_s'])} |")
+        entries, total = TABLE_II[c]
+        lines.append(f"| {_NAMES[c]} (paper) | " + " | ".join(_ms(*e, digits=1) for e in entries)
+                     + f" | {_ms(*total, digits=1)} | --- |")
+    trad, ciac = (summary["controllers"].get(c, {}) for c in CONTROLLERS)
+    change = relative_change(trad.get("total_mean_s"), ciac.get("total_mean_s"))
+    paper_change = relative_change(TABLE_II["traditional"][1][0], TABLE_II["ciac"][1][0])
+    lines += ["", "| Test (traditional vs C-IAC) | z | p (harness) | p (paper) | change of mean (harness) | (paper) |",
+              "|---|---|---|---|---|---|"]
+    for key, what, p_paper, ch, ch_paper in (("ranksum", "rank-sum, reach + insert", f"{TABLE_II_P}", change, paper_change),
+                                              ("ranksum_reach", "rank-sum, reach only", "---",
+                                               relative_change(trad.get("reach_mean_s"), ciac.get("reach_mean_s")), None)):
+        test = summary.get(key)
+        z = "-" if test is None else f"{test['statistic']:.2f}"
+        lines.append(f"| {what} | {z} | {_p(test)} | {p_paper} | {_pct(ch)} | {_pct(ch_paper)} |")
+    return "\n".join(lines)
+
+
+def _cell(group: dict[str, Any] | None, row: str, digits: int = 2) -> str:
+    if group is None:
+        return "-"
+    d = group[row]
+    return _ms(d["mean"], d["std"] if d["n"] > 1 else None, digits)
+
+
+def table_iii(summary: dict[str, Any]) -> str:
+    """Table III: per skill and controller, the harness's figure then the paper's in brackets."""
+    skills = [s for s in ("novice", "intermediate", "expert") if s in summary["groups"]]
+    header = "| |" + "".join(f" {s.capitalize()}s {_NAMES[c]} |" if s == "novice" else f" {s.capitalize()} {_NAMES[c]} |"
+                              for s in skills for c in CONTROLLERS)
+    lines = [header, "|---|" + "---|" * (2 * len(skills))]
+    for row, label in TABLE_III_ROWS.items():
+        cells = []
+        for s in skills:
+            for c in CONTROLLERS:
+                cells.append(f"{_cell(summary['groups'][s].get(c), row)} ({_paper(TABLE_III[row][s][c])})")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    n = {s: {c: summary["groups"][s][c]["participants"] for c in CONTROLLERS} for s in skills}
+    done = {s: {c: summary["groups"][s][c]["completed"] for c in CONTROLLERS} for s in skills}
+    lines.append("| Participants (completed) | " + " | ".join(f"{n[s][c]} ({done[s][c]})" for s in skills
+                                                          for c in CONTROLLERS) + " |")
+    return "\n".join(lines)
+
+
+def novice_tests(summary: dict[str, Any]) -> str:
+    """The novices' paired tests per row, with the change of the mean beside the paper's."""
+    lines = [("| Novices, traditional vs C-IAC | pairs | W | p (harness) | p (paper) | rank-biserial "
+             "| change of mean (harness) | (paper) | same direction |"),
+             "|---|---|---|---|---|---|---|---|---|"]
+    novices = summary["groups"].get("novice", {})
+    for row, test in summary["novice_tests"].items():
+        ours = relative_change(*(novices.get(c, {}).get(row, {}).get("mean") for c in CONTROLLERS))
+        paper = relative_change(*(TABLE_III[row]["novice"][c][0] for c in CONTROLLERS))
+        same = "-" if ours is None else ("yes" if (ours < 0) == (paper < 0) else "no")
+        w = "-" if test["statistic"] is None else f"{test['statistic']:.1f}"
+        rb = "-" if test["rank_biserial"] is None else f"{test['rank_biserial']:+.2f}"
+        lines.append(f"| {TABLE_III_ROWS[row]} | {test['pairs']} | {w} | {_p(test)} | {TABLE_III_P.get(row, '---')} "
+                     f"| {rb} | {_pct(ours)} | {_pct(paper)} | {same} |")
+    t = summary["novice_throw_pairs_test"]
+    w = "-" if t["statistic"] is None else f"{t['statistic']:.1f}"
+    rb = "-" if t["rank_biserial"] is None else f"{t['rank_biserial']:+.2f}"
+    lines.append(f"| Throw time, per-throw pairs | {t['pairs']} | {w} | {_p(t)} | {TABLE_III_P['throw_time_s']} "
+                 f"| {rb} | - | - | - |")
+    return "\n".join(lines)
