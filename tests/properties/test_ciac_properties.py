@@ -1,4 +1,4 @@
-"""The C-IAC property suite (harness/commands/fuzz.py) at a CI budget.
+"""The C-IAC property suite (harness/fuzzing/confidence.py, ciac_machine.py) at a CI budget.
 
 `ciac-harness fuzz confidence --examples N` runs the very same properties with a larger
 budget. Derandomized: the same examples on every run.
@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from harness.commands.fuzz import PROPERTIES, FuzzStats, budget, machine_test, property_tests
+from harness.fuzzing.budget import budget
+from harness.fuzzing.ciac_machine import machine_test
+from harness.fuzzing.confidence import PROPERTIES, FuzzStats, property_tests
 
 
 @pytest.mark.parametrize("name", sorted(PROPERTIES))

@@ -1,0 +1,21 @@
+"""The hypothesis settings every fuzz target runs under: derandomized, no database.
+
+Derandomized so that the same budget draws the same examples on every machine (a CI
+failure reproduces locally); no deadline, because the machine is shared and a slow
+example is not a wrong one.
+"""
+from __future__ import annotations
+
+from hypothesis import HealthCheck, settings
+
+
+def budget(examples: int, steps: int = 50) -> settings:
+    """`examples` examples (state machines: runs of up to `steps` rules each)."""
+    return settings(
+        max_examples=examples,
+        stateful_step_count=steps,
+        derandomize=True,
+        database=None,
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+    )
