@@ -105,7 +105,7 @@ def main_suture(args: argparse.Namespace) -> int:
             raise ValueError(f"--throws must be at least 1, got {args.throws}")
         jobs = suture_jobs(args.scenario, people, args.model, counts["throws"],
                            args.out / "runs" if args.keep_runs else None)
-    except ValueError as exc:  # ModelFileError is a ValueError too
+    except (ValueError, OSError) as exc:  # ModelFileError is a ValueError; a missing file an OSError
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.model is None:
