@@ -171,8 +171,8 @@ class PsmClient:
         if frame.counter == self._heartbeat_counter and frame.state == self._robot_state:
             self.rejected["stale_heartbeat"] += 1  # a frozen counter is a hung PSM, not a live one
             return
-        if frame.state == "BOOT":
-            self._state = None  # a rebooted PSM restarts its sequence numbers
+        if frame.state == "BOOT":  # a rebooted PSM restarts its sequence numbers; its old state is void
+            self._state, self._state_time, self._measured = None, -math.inf, None
         self._heartbeat_counter, self._heartbeat_time, self._robot_state = frame.counter, now, frame.state
 
     @property
