@@ -78,6 +78,10 @@ class PsmWorld:
             names[info[1].decode()] = j
             if info[12].decode() == TOOL_TIP_LINK:
                 self.tool_tip_index[arm] = j
+        for link in range(-1, p.getNumJoints(body, physicsClientId=self.client)):
+            # no link has a collision shape; leaving them out of the broadphase as well saves
+            # about a third of every step
+            p.setCollisionFilterGroupMask(body, link, 0, 0, physicsClientId=self.client)
         self.bodies[arm] = body
         self.joint_indices[arm] = [names[n] for n in BUS_JOINTS]
 
