@@ -55,10 +55,15 @@ class CiacAssistance:
         self.blender.confidence.reset(now)
 
     def target(
-        self, now: float, arm: int, human: np.ndarray, measured: np.ndarray, master, live: bool = True
+        self, now: float, arm: int, human: np.ndarray, measured: np.ndarray, master, live: bool = True,
+        autonomy: bool = True,
     ) -> np.ndarray:
         """The blended tool pose; with `live` False (clutch, absent operator, held arm) C-IAC
-        still takes its tick (confidence, camera timeout) but holds its target."""
+        still takes its tick (confidence, camera timeout) but holds its target.
+
+        With `autonomy` False (the controller's link or camera budget is broken) C-IAC takes
+        its tick as on a lost link (its filter restarts when autonomy returns) and the
+        operator's pose comes back unchanged: lambda 0, recorded as such."""
         x_tool = self._to_task(measured[:3, 3])
         if not self._started:
             self.blender.reset(now, x_tool)
@@ -74,8 +79,13 @@ class CiacAssistance:
             orientation_pedal=bool(master.orientation_pedal),
             R_cmd=self.T_task_psm[:3, :3] @ human[:3, :3],
             clutch=not live,
+            link_ok=autonomy,
         )
         self._record = out.record
+        if not autonomy:
+            self._record["lambda"], self._record["lambda_axis"] = 0.0, [0.0, 0.0, 0.0]
+            self._record["flags"].append("autonomy_off")
+            return human
         T = human.copy()
         T[:3, 3] = self.T_psm_task[:3, :3] @ out.target + self.T_psm_task[:3, 3]
         if out.orientation is not None:

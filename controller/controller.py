@@ -1,26 +1,59 @@
 """The production controller: `update(now, period)` once per 1 kHz tick, time injected.
 
 It reads both sigma.7 masters and both PSMs through their `firmware_io` clients, lets
-the per-arm safety supervisor decide what is allowed, turns master motion into tool
-targets (traditional teleoperation, optionally reshaped by an assistance such as
-C-IAC) and commands the PSMs in joint space. It never reads a clock and never imports
-the harness: the same object runs lock-step in CI and on the monotonic clock in the lab.
+the per-arm safety supervisor (controller.safety) decide what is allowed, turns master
+motion into tool targets (traditional teleoperation, optionally reshaped by an
+assistance such as C-IAC) and commands the PSMs in joint space. It never reads a clock
+and never imports the harness: the same object runs lock-step in CI and in the lab.
+
+Besides the supervisor's transitions (`safety_events()`), the controller reports what it
+refused or changed as `ControllerEvent`s in `events` (arm 0: the whole controller). The
+first event of an episode is kept, repeats of its kind until the arm's next clean servo
+are counted in `repeats`; the budget and camera kinds are reported on each switch.
+
+| kind         | detected when                                   | reaction                          |
+|--------------|-------------------------------------------------|-----------------------------------|
+| refused      | a master sample non-finite or non-orthonormal,  | hold the last setpoint this tick; |
+|              | a target rotation non-orthonormal, a non-finite | refused samples count towards the |
+|              | jaw or a command the client refuses; same tick  | supervisor's reject budget (HOLD) |
+| ik_failed    | the target is outside the workspace (nearer the | keep the last setpoint            |
+|              | RCM than 45 mm, unreachable, beyond a joint     |                                   |
+|              | limit) or the IK fails; same tick               |                                   |
+| clamped      | gripper angle beyond the jaw limits; same tick  | jaw clamped into its limits       |
+| rate_limited | a joint step beyond JOINT_VELOCITY_LIMITS * dt  | step clipped to the bound         |
+|              | (controller.rate_limit); same tick              |                                   |
+| link_budget  | master delay > 100 ms or jitter > 20 ms, on the | autonomy off (lambda 0): the      |
+|              | sample that shows it (controller.link_budget)   | operator's target only            |
+| link_ok      | within budget for 0.5 s                         | autonomy back                     |
+| camera_stale | no new frame for 100 ms or 3 frozen/stale frames| autonomy off on every arm         |
+| camera_ok    | live frames for 0.1 s                           | autonomy back                     |
+| overrun      | a tick later than 2 x nominal (loop_timing)     | error event; steps still bounded  |
+
+Joint commands: every setpoint is within the joint limits and within
+JOINT_VELOCITY_LIMITS * min(period, 2 * nominal) of the previous one, per joint.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from controller import kinematics
+from controller.alignment import aligned_master_rotation, alignment_angle
+from controller.link_budget import CameraWatch, LinkBudget
+from controller.loop_timing import LoopTiming
+from controller.rate_limit import RateLimiter
 from controller.safety import ArmHealth, ArmSupervisor, SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
 from controller.tool_motion import ToolMotion
-from controller.vision import MarkerTracker, VisionResult
+from controller.tracking import TrackingMonitor
+from controller.vision import MarkerTracker, Refusal, VisionResult
 from firmware_io.endoscope import FrameSource
 from firmware_io.psm_bus import PsmNotReady
+from firmware_io.psm_limits import JAW_LIMITS, limit_violation
+from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
 
 if TYPE_CHECKING:  # torch loads only where a recogniser is really used
     from controller.recognition.online import OnlineSurgemeClassifier
@@ -28,13 +61,19 @@ if TYPE_CHECKING:  # torch loads only where a recogniser is really used
 
 #: seconds between ENABLE requests while an arm still reports DISABLED
 ENABLE_RETRY = 0.1
+_S = SupervisorState
+_CAMERA_FAULTS = (Refusal.FROZEN, Refusal.STALE)
 
 
 class Assistance(Protocol):
-    """Reshapes the human's tool target of one arm (C-IAC); the identity is traditional teleop."""
+    """Reshapes the human's tool target of one arm (C-IAC); the identity is traditional teleop.
+
+    `live` False: the arm is held (clutch, absent operator, HOLD); `autonomy` False: a
+    budget is broken, so the human's target must come back unchanged (lambda 0)."""
 
     def target(
-        self, now: float, arm: int, human: np.ndarray, measured: np.ndarray, master, live: bool = True
+        self, now: float, arm: int, human: np.ndarray, measured: np.ndarray, master, live: bool = True,
+        autonomy: bool = True,
     ) -> np.ndarray: ...
 
     def observe(self, keydot_seen: bool, charuco_seen: bool) -> None: ...
@@ -44,19 +83,28 @@ class Assistance(Protocol):
 
 @dataclass
 class CameraInput:
-    """The endoscope feed and the tracker that turns each new frame into marker visibility."""
+    """The endoscope feed, the tracker that turns each new frame into marker visibility, and
+    the watch that switches autonomy off when the feed stops or freezes."""
 
     source: FrameSource
     tracker: MarkerTracker
     latest: VisionResult | None = None
+    watch: CameraWatch = field(default_factory=CameraWatch)
 
 
 @dataclass
 class ArmCommand:
-    """The last joint setpoint sent to one arm."""
+    """The last joint setpoint sent to one arm; `values` is the same as 7 plain floats."""
 
     q: np.ndarray
     jaw: float
+    values: list[float]
+    pose: np.ndarray | None = None  # forward(q), computed when first needed
+    wanted: list[float] | None = None  # the master rotation aligned with this pose (row-major)
+
+    @classmethod
+    def of(cls, values: list[float]) -> ArmCommand:
+        return cls(np.array(values[:6]), values[6], values)
 
 
 @dataclass
@@ -69,16 +117,39 @@ class ControllerEvent:
 
 @dataclass
 class ArmLink:
-    """One master paired with one PSM, and the mapping between them."""
+    """One master paired with one PSM, the mapping between them, and their monitors."""
 
     arm: int
-    master: object  # firmware_io.sigma7.HapticDevice
+    master: object  # firmware_io.sigma7.Sigma7Client (reads its decoder's reject counts)
     psm: object  # firmware_io.psm_bus.PsmJoints
     mapping: TeleopMapping
     supervisor: ArmSupervisor
     command: ArmCommand | None = None
     enable_sent_at: float | None = None
     disable_sent: bool = False
+    health: ArmHealth = field(default_factory=ArmHealth)
+    limiter: RateLimiter = field(default_factory=RateLimiter)
+    tracking: TrackingMonitor = field(default_factory=TrackingMonitor)
+    budget: LinkBudget = field(default_factory=LinkBudget)
+    sample: object = None  # the master sample judged last
+    sample_ok: bool = False
+    refused_samples: int = 0
+
+
+def _integrity_rejects(master) -> int:
+    """The master decoder's rejects that mean a broken stream (not the ordering ones)."""
+    c = master.decoder.rejected
+    return c.total() - c["duplicate_sequence"] - c["old_sequence"] - c["stale_timestamp"]
+
+
+def _sample_ok(state) -> bool:
+    """A master sample with finite values and an orthonormal, right-handed rotation."""
+    p = state.position.tolist()
+    if not (math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2])
+            and math.isfinite(state.gripper_angle)):
+        return False
+    err, det = rotation_error(state.rotation.ravel().tolist())
+    return err < ORTHONORMAL_TOL and det > 0.0
 
 
 class Controller:
@@ -90,19 +161,25 @@ class Controller:
         assistance: dict[int, Assistance] | None = None,
         camera: CameraInput | None = None,
         recogniser: OnlineSurgemeClassifier | None = None,
+        nominal_period: float = 0.001,
     ) -> None:
         self.links = {link.arm: link for link in links}
         self.assistance = assistance or {}
         self.camera = camera
         self.recogniser = recogniser
+        self.timing = LoopTiming(nominal_period)
         self._tool_motion = {arm: ToolMotion() for arm in self.links}
         self.events: list[ControllerEvent] = []
         self.repeats: dict[tuple[int, str], int] = {}
-        self._last_event: dict[int, ControllerEvent] = {}
+        self._episode: dict[int, set[str]] = {arm: set() for arm in self.links}
 
     # -- one tick -----------------------------------------------------------------
     def update(self, now: float, period: float) -> None:
         """Read every device, decide, and command; never blocks."""
+        late = self.timing.tick(now, period)
+        if late is not None:
+            self._report(now, 0, "overrun", f"tick {late * 1e3:.2f} ms after the last "
+                                            f"(limit {self.timing.limit * 1e3:.2f} ms)")
         for link in self.links.values():
             link.master.poll()
             link.psm.poll()
@@ -111,15 +188,20 @@ class Controller:
         if self.recogniser is not None and self.recogniser.due(now):
             self._recognise(now)
         for link in self.links.values():
-            self._update_arm(now, link)
+            self._update_arm(now, period, link)
 
     def _see(self, now: float) -> None:
         """Track the markers in a new frame, if one came, and tell the assistance what was seen."""
-        frame = self.camera.source.read()
+        camera = self.camera
+        frame = camera.source.read()
         if frame is None:
+            if camera.watch.tick(now):
+                self._report(now, 0, "camera_stale", camera.watch.reason)
             return
-        result = self.camera.tracker.process(frame, now)
-        self.camera.latest = result
+        result = camera.tracker.process(frame, now)
+        camera.latest = result
+        if camera.watch.frame(now, result.board.reason in _CAMERA_FAULTS):
+            self._report(now, 0, "camera_ok" if camera.watch.ok else "camera_stale", camera.watch.reason)
         for assist in self.assistance.values():
             assist.observe(result.keydot_seen, result.board_seen)
 
@@ -138,57 +220,122 @@ class Controller:
         (master_right, psm_right), (master_left, psm_left) = devices[1], devices[2]
         self.recogniser.update(now, master_left, master_right, psm_left, psm_right)
 
+    def _report(self, now: float, arm: int, kind: str, detail: str) -> None:
+        self.events.append(ControllerEvent(now, arm, kind, detail))
+
     def _event(self, now: float, arm: int, kind: str, detail: str) -> None:
-        """Keep the first event of an episode; repeats of its kind until the arm moves again
-        (a successful servo ends the episode) are only counted in `repeats`."""
-        last = self._last_event.get(arm)
-        if last is not None and last.kind == kind:
+        """Keep the first event of an episode of `kind`; repeats until a servo without it
+        are only counted in `repeats`."""
+        episode = self._episode[arm]
+        if kind in episode:
             self.repeats[(arm, kind)] = self.repeats.get((arm, kind), 0) + 1
             return
-        event = ControllerEvent(now, arm, kind, detail)
-        self._last_event[arm] = event
-        self.events.append(event)
+        episode.add(kind)
+        self.events.append(ControllerEvent(now, arm, kind, detail))
 
-    def _update_arm(self, now: float, link: ArmLink) -> None:
-        psm, master = link.psm, link.master
-        health = ArmHealth(
-            master_age=master.age(),
-            heartbeat_age=psm.heartbeat_age(),
-            psm_enabled=psm.robot_state == "ENABLED",
-            psm_fault=psm.fault_code,
-            bus_errors=psm.bus_errors,
-        )
-        state = link.supervisor.evaluate(now, health)
-        if state is SupervisorState.FAULT:
-            link.mapping.disengage()
-            if not link.disable_sent:
-                psm.disable()
-                link.disable_sent = True
+    def _judge_sample(self, now: float, link: ArmLink, state_m) -> None:
+        """Check a new master sample once, and time it against the link budget."""
+        link.sample = state_m
+        link.sample_ok = state_m is not None and _sample_ok(state_m)
+        if state_m is None:
             return
-        if state is SupervisorState.DISABLED:
+        if not link.sample_ok:
+            link.refused_samples += 1
+            self._event(now, link.arm, "refused", "master sample non-finite or its rotation not orthonormal")
+            return
+        budget = link.budget
+        if budget.sample(now - link.master.age(), state_m.timestamp):
+            self._report(now, link.arm, "link_ok" if budget.ok else "link_budget", budget.reason)
+
+    def _update_arm(self, now: float, period: float, link: ArmLink) -> None:
+        psm, master, h, supervisor = link.psm, link.master, link.health, link.supervisor
+        state_m = master.latest
+        if state_m is not link.sample:
+            self._judge_sample(now, link, state_m)
+        usable = link.sample_ok
+        h.master_age = master.age()
+        h.master_rejects = _integrity_rejects(master) + link.refused_samples
+        h.present = usable and state_m.present
+        h.clutch = usable and state_m.clutch
+        h.psm_state, h.psm_fault = psm.robot_state, psm.fault_code
+        h.heartbeat_age, h.state_age = psm.heartbeat_age(), psm.state_age()
+        h.bus_errors, h.send_errors = psm.bus_errors, psm.send_errors
+        h.homed = link.command is not None
+        if supervisor.state is _S.ALIGNING and usable and h.homed:
+            h.alignment = alignment_angle(self._wanted(link), state_m.rotation)
+        else:
+            h.alignment = math.inf
+        state = supervisor.evaluate(now, h)
+        if state is _S.DISABLED:
             self._request_enable(now, link)
             return
+        if state is _S.HOMING and link.command is None:
+            self._home(now, link)
+        if state is not _S.FAULT and link.command is not None:
+            self._check_tracking(now, link)
+            state = supervisor.state
+        if state is _S.FAULT:
+            self._stop(link)
+            return
         if link.command is None:
-            if psm.state_age() == math.inf:
-                return  # enabled, but no joint state yet: nothing to hold or move from
-            js = psm.measured_js()
-            link.command = ArmCommand(np.array(js.position, dtype=float), float(js.jaw))
-        state_m = master.latest
+            return
         assist = self.assistance.get(link.arm)
-        if state is SupervisorState.HOLD or state_m is None or not state_m.present or state_m.clutch:
+        if state is not _S.ENABLED or not usable:
             if link.mapping.engaged:
                 link.mapping.disengage()
-            if assist is not None and state_m is not None:  # its confidence keeps following the camera
-                held = kinematics.forward(link.command.q)
-                assist.target(now, link.arm, held, psm.measured_cp().T, state_m, live=False)
+            if assist is not None and usable:  # its confidence keeps following the camera
+                assist.target(now, link.arm, self._pose(link), psm.measured_cp().T, state_m, live=False)
             self._hold(link)
             return
         if not link.mapping.engaged:
-            link.mapping.engage(state_m.position, state_m.rotation, kinematics.forward(link.command.q))
+            link.mapping.engage(state_m.position, state_m.rotation, self._pose(link))
         target = link.mapping.target(state_m.position, state_m.rotation)
         if assist is not None:
-            target = assist.target(now, link.arm, target, psm.measured_cp().T, state_m)
-        self._servo(now, link, target, TeleopMapping.jaw(state_m.gripper_angle))
+            autonomy = link.budget.ok and (self.camera is None or self.camera.watch.ok)
+            target = assist.target(now, link.arm, target, psm.measured_cp().T, state_m, autonomy=autonomy)
+        self._servo(now, period, link, target, state_m.gripper_angle)
+
+    def _pose(self, link: ArmLink) -> np.ndarray:
+        """The tool pose of the last setpoint (cached: it is asked for every tick of a hold)."""
+        command = link.command
+        if command.pose is None:
+            command.pose = kinematics.forward(command.q)
+        return command.pose
+
+    def _wanted(self, link: ArmLink) -> list[float]:
+        command = link.command
+        if command.wanted is None:
+            R = aligned_master_rotation(link.mapping.R_psm_master, self._pose(link))
+            command.wanted = R.ravel().tolist()
+        return command.wanted
+
+    def _home(self, now: float, link: ArmLink) -> None:
+        """Take fresh measured joints as the setpoint to hold; FAULT if they are not valid."""
+        if link.psm.state_age() > link.supervisor.state_timeout:
+            return  # no joint state since the arm enabled yet (the supervisor times this out)
+        js = link.psm.measured_js()
+        values = [*js.position.tolist(), float(js.jaw)]
+        problem = limit_violation(values[:6], values[6])
+        if problem is not None:
+            link.supervisor.fault(now, "bad_feedback", f"PSM{link.arm} measured {problem[1]}")
+            return
+        link.command = ArmCommand.of(values)
+        link.tracking.reset()
+
+    def _check_tracking(self, now: float, link: ArmLink) -> None:
+        if link.psm.state_age() > link.supervisor.state_timeout:
+            return  # the supervisor faults missing feedback on its own
+        measured = link.psm.measured_js().position.tolist()
+        problem = link.tracking.check(now, link.command.values, measured)
+        if problem is not None:
+            link.supervisor.fault(now, "tracking_error", f"PSM{link.arm} {problem}")
+
+    def _stop(self, link: ArmLink) -> None:
+        """FAULT: disengage and send one DISABLE; no motion frame follows."""
+        link.mapping.disengage()
+        if not link.disable_sent:
+            link.psm.disable()
+            link.disable_sent = True
 
     def _request_enable(self, now: float, link: ArmLink) -> None:
         """Ask a DISABLED arm to enable, again every `ENABLE_RETRY` s until its heartbeat says so."""
@@ -202,21 +349,53 @@ class Controller:
         """Repeat the last setpoint: the arm stays still and its watchdog stays fed."""
         link.psm.servo_jp(link.command.q, link.command.jaw)
 
-    def _servo(self, now: float, link: ArmLink, target: np.ndarray, jaw: float) -> None:
+    def _servo(self, now: float, period: float, link: ArmLink, target: np.ndarray, gripper: float) -> None:
+        arm = link.arm
+        jaw = TeleopMapping.jaw(gripper)
         if not math.isfinite(jaw):
-            self._event(now, link.arm, "refused", "non-finite jaw target")
+            self._event(now, arm, "refused", "non-finite jaw target")
+            self._hold(link)
+            return
+        clamped = jaw != gripper
+        if clamped:
+            self._event(now, arm, "clamped", f"gripper {gripper:.3f} rad clamped to the jaw limits {JAW_LIMITS}")
+        err, det = rotation_error(target[:3, :3].ravel().tolist())
+        if not (err < ORTHONORMAL_TOL and det > 0.0):
+            self._event(now, arm, "refused", f"target rotation not orthonormal (|R^T R - I| = {err:.2g})")
             self._hold(link)
             return
         try:  # also refuses a non-finite pose
             q = kinematics.inverse(target, q_seed=link.command.q)
         except kinematics.KinematicsError as error:
-            self._event(now, link.arm, "ik_failed", str(error))
+            self._event(now, arm, "ik_failed", str(error))
             self._hold(link)
             return
-        link.psm.servo_jp(q, jaw)
-        link.command = ArmCommand(q, jaw)
-        if self._last_event:
-            self._last_event.pop(link.arm, None)
+        values, joint = link.limiter.limit(link.command.values, [*q.tolist(), jaw], period)
+        if joint is not None:
+            self._event(now, arm, "rate_limited", f"joint {joint} step beyond its velocity bound: clipped")
+            q = np.array(values[:6])
+        try:
+            link.psm.servo_jp(q, values[6])
+        except ValueError as error:  # the client's own limit check; never reached in normal use
+            self._event(now, arm, "refused", str(error))
+            self._hold(link)
+            return
+        link.command = ArmCommand(q, values[6], values)
+        episode = self._episode[arm]
+        if episode:  # the arm moved: every episode but the ones still going on this tick ends
+            kept = {kind for kind, on in (("clamped", clamped), ("rate_limited", joint is not None)) if on}
+            episode.intersection_update(kept)
+
+    # -- the operator's console -----------------------------------------------------
+    def reset(self, arm: int, now: float) -> None:
+        """Acknowledge a FAULT of `arm`: DISABLED again, so the arm re-enables and re-homes."""
+        link = self.links[arm]
+        if link.supervisor.state is not _S.FAULT:
+            return
+        link.supervisor.reset(now)
+        link.command, link.enable_sent_at, link.disable_sent = None, None, False
+        link.tracking.reset()
+        link.mapping.disengage()
 
     # -- what the recorder and the metrics read ------------------------------------------
     def safety_events(self) -> list[SafetyEvent]:

@@ -1,30 +1,77 @@
-"""The safety supervisor: what the controller is allowed to do this tick, and why.
+"""The safety supervisor: what the controller may do with one arm this tick, and why.
 
-States (one supervisor per arm):
+One `ArmSupervisor` per arm. The controller fills the arm's `ArmHealth` in place every
+tick (no allocation) and calls `evaluate(now, health)`; controller-side detections that
+need the kinematics (tracking error, bad joint feedback) call `fault(now, kind, reason)`.
 
-| from     | event                                   | to       |
-|----------|-----------------------------------------|----------|
-| DISABLED | arm heartbeat reports ENABLED            | ENABLED  |
-| ENABLED  | master stream older than the watchdog   | HOLD     |
-| HOLD     | master stream fresh again               | ENABLED  |
-| any      | heartbeat missing, fault frame, bus error | FAULT    |
-| FAULT    | `reset()` only (never by itself)        | DISABLED |
+States and transitions (checked in this order every tick; the first that applies wins):
 
-In ENABLED the controller may move the arm; in HOLD it repeats the last setpoint so
-the arm stays still and its own watchdog stays fed; in DISABLED and FAULT it sends no
-motion at all. Every transition is kept as an event with its time and reason.
+| from                      | condition (kind of the event)                                  | to       |
+|---------------------------|----------------------------------------------------------------|----------|
+| FAULT                     | nothing: only `reset()` leaves it (`reset`)                     | DISABLED |
+| any but FAULT             | FAULT frame or fault code from the PSM (`psm_fault`)            | FAULT    |
+| any but FAULT             | new CAN error frame(s) on the bus (`bus_error`)                 | FAULT    |
+| any but FAULT             | sends refused on `send_error_ticks` ticks in a row (`bus_off`)  | FAULT    |
+| HOMING..HOLD              | heartbeat older than `heartbeat_timeout` (`heartbeat_lost`)     | FAULT    |
+| HOMING..HOLD              | heartbeat reports BOOT (`psm_reboot`), DISABLED or FAULT        | FAULT    |
+|                           | (`psm_left_enabled`) instead of ENABLED                         |          |
+| HOMING..HOLD              | joint state older than `state_timeout` (`feedback_lost`)        | FAULT    |
+| DISABLED                  | fresh heartbeat reports ENABLED (`arm_enabled`)                 | HOMING   |
+| HOMING                    | measured joints taken as the held setpoint (`homed`)            | ALIGNING |
+| ALIGNING, ENABLED         | master silent past `watchdog` (`master_silent`; a master never | HOLD     |
+|                           | heard from keeps ALIGNING waiting) or decoder                  |          |
+|                           | integrity rejects over their budget (`master_rejects`)          |          |
+| HOLD                      | master fresh and rejects quiet again (`master_back`)            | ALIGNING |
+| ENABLED                   | clutch pressed (`clutch`) or operator absent (`absent`)         | ALIGNING |
+| ALIGNING                  | present, no clutch, master within `align_tolerance` of the      | ENABLED  |
+|                           | tool (`engaged`)                                                |          |
+
+"HOMING..HOLD" means HOMING, ALIGNING, ENABLED and HOLD. Controller-side detections
+latch FAULT through `fault()`: `tracking_error` (|setpoint - measured| beyond the dVRK
+tolerances for `TrackingMonitor.persistence`) and `bad_feedback` (measured joints
+non-finite or outside the limits when homing).
+
+What each state allows: DISABLED sends ENABLE requests and no motion; HOMING takes the
+measured joints as the setpoint (the firmware enables at its encoders, so the dVRK's
+homing move is not needed: nothing moves); ALIGNING and HOLD repeat the last setpoint
+(the arm stays still, its watchdog stays fed); ENABLED teleoperates; FAULT sends one
+DISABLE and then nothing at all. HOMING is left within one tick of the first joint state.
+
+Detection bounds (defaults): master silent -> HOLD `watchdog` (30 ms) after the last
+valid sample arrived; decoder rejects -> HOLD on the tick the `reject_limit`-th (3)
+integrity reject is read within the leak (10 rejects/s); heartbeat -> FAULT
+`heartbeat_timeout` (100 ms) after the last heartbeat; fault frame, BOOT or error frame
+-> FAULT on the tick it is read (<= 1 ms after it reaches the bus); bus-off ->
+FAULT after `send_error_ticks` (3) ticks. The controller's own events (ControllerEvent
+kinds: refused, ik_failed, clamped, rate_limited, link_budget, link_ok, camera_stale,
+camera_ok, overrun) are listed with their bounds in `controller.controller`.
+Every transition is kept in `events` with its time, state, reason and kind.
 """
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
+
+from controller.alignment import ALIGN_TOLERANCE
 
 
 class SupervisorState(enum.Enum):
     DISABLED = "DISABLED"
+    HOMING = "HOMING"
+    ALIGNING = "ALIGNING"
     ENABLED = "ENABLED"
     HOLD = "HOLD"
     FAULT = "FAULT"
+
+
+#: states in which the arm is powered and supervised (heartbeat, feedback, PSM state)
+POWERED = frozenset({SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED, SupervisorState.HOLD})
+#: states in which the controller may send a joint setpoint (ENABLED moves; the others repeat)
+SENDS_SETPOINTS = POWERED
+#: decoder reject reasons that mean a broken stream (ordering rejects are only refused)
+INTEGRITY_REJECTS = ("bad_magic", "bad_version", "bad_type", "bad_length", "bad_crc", "bad_tag",
+                     "non_finite", "bad_buttons", "bad_rotation", "bad_hello")
 
 
 @dataclass(frozen=True)
@@ -33,57 +80,141 @@ class SafetyEvent:
     arm: int
     state: SupervisorState
     reason: str
+    kind: str
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ArmHealth:
-    """What the supervisor looks at each tick, gathered by the controller from the clients."""
+    """What the supervisor reads each tick; the controller updates one instance in place."""
 
-    master_age: float
-    heartbeat_age: float
-    psm_enabled: bool
-    psm_fault: str | None
-    bus_errors: int
+    master_age: float = math.inf  # s since the newest valid master sample arrived
+    master_rejects: int = 0  # integrity rejects counted by the master's decoder (cumulative)
+    present: bool = False
+    clutch: bool = False
+    alignment: float = math.inf  # rad between master and tool (computed while ALIGNING)
+    psm_state: str | None = None  # BOOT, DISABLED, ENABLED or FAULT from the heartbeat
+    heartbeat_age: float = math.inf
+    state_age: float = math.inf  # s since the newest joint state arrived
+    psm_fault: str | None = None
+    bus_errors: int = 0  # CAN error frames (cumulative)
+    send_errors: int = 0  # frames the bus refused (cumulative)
+    homed: bool = False  # a setpoint to hold exists
 
 
 class ArmSupervisor:
     """The state machine of one arm; see the module docstring for the transitions."""
 
-    def __init__(self, arm: int, watchdog: float = 0.030, heartbeat_timeout: float = 0.100) -> None:
+    def __init__(
+        self,
+        arm: int,
+        watchdog: float = 0.030,
+        heartbeat_timeout: float = 0.100,
+        *,
+        state_timeout: float = 0.100,
+        align_tolerance: float = ALIGN_TOLERANCE,
+        reject_limit: float = 3.0,
+        reject_leak: float = 10.0,
+        send_error_ticks: int = 3,
+    ) -> None:
+        for name, value in (("watchdog", watchdog), ("heartbeat_timeout", heartbeat_timeout),
+                            ("state_timeout", state_timeout), ("align_tolerance", align_tolerance),
+                            ("reject_limit", reject_limit), ("reject_leak", reject_leak)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if send_error_ticks < 1:
+            raise ValueError(f"send_error_ticks must be >= 1, got {send_error_ticks!r}")
         self.arm = arm
-        self.watchdog = watchdog
-        self.heartbeat_timeout = heartbeat_timeout
+        self.watchdog, self.heartbeat_timeout, self.state_timeout = watchdog, heartbeat_timeout, state_timeout
+        self.align_tolerance = align_tolerance
+        self.reject_limit, self.reject_leak, self.send_error_ticks = reject_limit, reject_leak, send_error_ticks
         self.state = SupervisorState.DISABLED
         self.events: list[SafetyEvent] = []
+        self._baseline: tuple[int, int, int] | None = None  # rejects, bus errors, send errors at (re)start
+        self._reject_level = 0.0
+        self._last_now: float | None = None
+        self._send_error_streak = 0
 
-    def _go(self, now: float, state: SupervisorState, reason: str) -> None:
+    def _go(self, now: float, state: SupervisorState, kind: str, reason: str) -> None:
         if state is not self.state:
             self.state = state
-            self.events.append(SafetyEvent(now, self.arm, state, reason))
+            self.events.append(SafetyEvent(now, self.arm, state, reason, kind))
 
-    def fault(self, now: float, reason: str) -> None:
+    def fault(self, now: float, kind: str, reason: str) -> None:
         """Latch FAULT; only `reset` leaves it."""
-        if self.state is not SupervisorState.FAULT:
-            self._go(now, SupervisorState.FAULT, reason)
+        self._go(now, SupervisorState.FAULT, kind, reason)
 
     def reset(self, now: float) -> None:
-        """The operator's explicit acknowledgement of a fault."""
-        self._go(now, SupervisorState.DISABLED, "reset by operator")
+        """The operator's explicit acknowledgement of a fault: back to DISABLED, counters rebased."""
+        self._go(now, SupervisorState.DISABLED, "reset", "reset by operator")
+        self._baseline = None
+        self._reject_level = 0.0
+        self._send_error_streak = 0
 
-    def evaluate(self, now: float, health: ArmHealth) -> SupervisorState:
-        if self.state is SupervisorState.FAULT:
-            return self.state
-        if health.psm_fault is not None:
-            self.fault(now, f"PSM{self.arm} reported fault {health.psm_fault}")
-        elif health.bus_errors:
-            self.fault(now, f"PSM{self.arm} bus reported {health.bus_errors} error frame(s)")
-        elif self.state is not SupervisorState.DISABLED and health.heartbeat_age > self.heartbeat_timeout:
-            self.fault(now, f"PSM{self.arm} heartbeat missing for {health.heartbeat_age * 1e3:.0f} ms")
-        elif self.state is SupervisorState.DISABLED:
-            if health.psm_enabled and health.heartbeat_age <= self.heartbeat_timeout:
-                self._go(now, SupervisorState.ENABLED, "arm enabled")
-        elif health.master_age > self.watchdog:
-            self._go(now, SupervisorState.HOLD, f"master stream silent for {health.master_age * 1e3:.0f} ms")
-        elif self.state is SupervisorState.HOLD:
-            self._go(now, SupervisorState.ENABLED, "master stream fresh again")
+    def _counts(self, h: ArmHealth, elapsed: float) -> tuple[int, int]:
+        """(new bus errors, new send errors) since the last tick; updates the reject leak."""
+        if self._baseline is None:
+            self._baseline = (h.master_rejects, h.bus_errors, h.send_errors)
+        rejects, bus, sends = self._baseline
+        # a reconnect restarts the decoder's counters: a smaller count is all new
+        new_rejects = h.master_rejects - rejects if h.master_rejects >= rejects else h.master_rejects
+        new_bus = h.bus_errors - bus if h.bus_errors >= bus else h.bus_errors
+        new_sends = h.send_errors - sends if h.send_errors >= sends else h.send_errors
+        self._baseline = (h.master_rejects, h.bus_errors, h.send_errors)
+        self._reject_level = max(0.0, self._reject_level - self.reject_leak * elapsed) + new_rejects
+        self._send_error_streak = self._send_error_streak + 1 if new_sends else 0
+        return new_bus, new_sends
+
+    def _fault_reason(self, h: ArmHealth, new_bus: int) -> tuple[str, str] | None:
+        arm = self.arm
+        if h.psm_fault is not None and self.state is not SupervisorState.DISABLED:
+            return "psm_fault", f"PSM{arm} reported fault {h.psm_fault}"
+        if new_bus:
+            return "bus_error", f"PSM{arm} bus reported {new_bus} error frame(s)"
+        if self._send_error_streak >= self.send_error_ticks:
+            return "bus_off", f"PSM{arm} bus refused sends on {self._send_error_streak} ticks in a row (bus-off)"
+        if self.state not in POWERED:
+            return None
+        if h.heartbeat_age > self.heartbeat_timeout:
+            return "heartbeat_lost", f"PSM{arm} heartbeat missing for {h.heartbeat_age * 1e3:.0f} ms"
+        if h.psm_state == "BOOT":
+            return "psm_reboot", f"PSM{arm} heartbeat reports BOOT: the arm rebooted"
+        if h.psm_state != "ENABLED":
+            return "psm_left_enabled", f"PSM{arm} heartbeat reports {h.psm_state} instead of ENABLED"
+        if h.state_age > self.state_timeout:
+            return "feedback_lost", f"PSM{arm} joint state missing for {h.state_age * 1e3:.0f} ms"
+        return None
+
+    def evaluate(self, now: float, h: ArmHealth) -> SupervisorState:
+        """The state for this tick, after the transitions of the module docstring."""
+        elapsed = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
+        self._last_now = now
+        new_bus, _ = self._counts(h, elapsed)
+        state = self.state
+        if state is SupervisorState.FAULT:
+            return state
+        problem = self._fault_reason(h, new_bus)
+        if problem is not None:
+            self.fault(now, *problem)
+        elif state is SupervisorState.DISABLED:
+            if h.psm_state == "ENABLED" and h.heartbeat_age <= self.heartbeat_timeout:
+                self._go(now, SupervisorState.HOMING, "arm_enabled", "arm enabled")
+        elif state is SupervisorState.HOMING:
+            if h.homed:
+                self._go(now, SupervisorState.ALIGNING, "homed", "holding the measured joints")
+        elif h.master_age > self.watchdog and (h.master_age != math.inf or state is not SupervisorState.ALIGNING):
+            self._go(now, SupervisorState.HOLD, "master_silent", f"master stream silent for {h.master_age * 1e3:.0f} ms")
+        elif self._reject_level >= self.reject_limit:
+            self._go(now, SupervisorState.HOLD, "master_rejects",
+                     f"master decoder rejected {self._reject_level:.1f} frames (limit {self.reject_limit:g})")
+        elif state is SupervisorState.HOLD:
+            if self._reject_level == 0.0:
+                self._go(now, SupervisorState.ALIGNING, "master_back", "master stream fresh again")
+        elif state is SupervisorState.ENABLED:
+            if h.clutch:
+                self._go(now, SupervisorState.ALIGNING, "clutch", "clutch pressed")
+            elif not h.present:
+                self._go(now, SupervisorState.ALIGNING, "absent", "operator absent")
+        elif h.present and not h.clutch and h.alignment <= self.align_tolerance:
+            self._go(now, SupervisorState.ENABLED, "engaged",
+                     f"teleoperation engaged, master {math.degrees(h.alignment):.1f} deg from the tool")
         return self.state

@@ -13,12 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
+from controller import kinematics
+from controller.alignment import aligned_master_rotation
 from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence, LinearRampConfidence
 from controller.registration import keydot_in_psm1
 from controller.teleop import R_CAMERA_MASTER
 from firmware_io.psm_bus import PsmNotReady
+from firmware_io.sigma7 import Sigma7State
 from harness.emulators.camera_link import LockstepCamera
 from harness.emulators.latency import DelayLine, LinkImpairment
 from harness.experimenter import ReachingExperimenter
@@ -90,6 +93,21 @@ def _start_joints(scenario: Scenario, start_world: np.ndarray) -> dict[int, np.n
     return joints
 
 
+def aligned_hands(rig: Rig, joints: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """Per arm, the hand orientation aligned with the tool at `joints` (what the operator holds).
+
+    The supervisor engages teleoperation only with the master within 5 degrees of the
+    tool (controller.alignment); the simulated operator aligns its hand before it starts,
+    as a dVRK user does, and then holds that orientation."""
+    return {arm: aligned_master_rotation(rig.controller.links[arm].mapping.R_psm_master,
+                                         kinematics.forward(joints[arm])) for arm in ARMS}
+
+
+def held_at(state: Sigma7State, rotation: np.ndarray) -> Sigma7State:
+    """`state` (a level hand from `hand_state`) with the hand turned to `rotation`."""
+    return replace(state, rotation=rotation)
+
+
 def _entry_points_task(scenario: Scenario) -> list[np.ndarray]:
     task = scenario.task
     start = np.asarray(task.start, dtype=float)
@@ -151,7 +169,8 @@ def run_scenario(
     if controller not in ("traditional", "ciac"):
         raise ValueError(f"unknown controller {controller!r}: traditional or ciac")
     start_world = _to_world(scenario, scenario.task.start)
-    rig = build_rig(scenario, seed, _start_joints(scenario, start_world))
+    joints = _start_joints(scenario, start_world)
+    rig = build_rig(scenario, seed, joints)
     recorder = Recorder(out_dir / "run.mcap") if out_dir is not None else None
     try:
         rig.profile = TickProfile() if profile else None
@@ -167,7 +186,8 @@ def run_scenario(
         display: DelayLine[np.ndarray] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         tracker = ReachTracker(goals, scenario.task.tolerance)
         finish_tips: dict[int, np.ndarray] = {}
-        idle_hand = hand_state(np.zeros(3), np.zeros(3))
+        rotations = aligned_hands(rig, joints)
+        idle_hand = held_at(hand_state(np.zeros(3), np.zeros(3)), rotations[2])
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen_tip: np.ndarray | None = None
         tip = start_world
@@ -185,7 +205,7 @@ def run_scenario(
                 finish_tips[index_before] = tip.copy()
             if camera is not None:
                 camera.step(now)
-            rig.tick(now, scenario.period, {1: hand_state(position, velocity), 2: idle_hand})
+            rig.tick(now, scenario.period, {1: held_at(hand_state(position, velocity), rotations[1]), 2: idle_hand})
             tip = rig.T_world_tip(1)[:3, 3]
             display.push(now, tip)
             if not operator.done:

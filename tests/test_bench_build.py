@@ -1,5 +1,6 @@
 """`build_controller` on a bench that points at lock-step emulators, as the rig wires them."""
 import itertools
+from dataclasses import replace
 import socket
 from contextlib import ExitStack
 
@@ -10,6 +11,8 @@ import pytest
 from controller.bench import (
     BenchConfig, CanBusConfig, DeviceOpenError, PsmCanConfig, Sigma7TcpMaster, build_controller,
 )
+from controller import kinematics
+from controller.alignment import aligned_master_rotation
 from controller.safety import SupervisorState
 from controller.teleop import R_CAMERA_MASTER
 from firmware_io.clock import SimulatedClock
@@ -43,7 +46,7 @@ class LockStep:
         self.clock, self.scene = SimulatedClock(), scene
         self.world = PsmWorld(scene)
         self.stack = ExitStack()
-        self.psms, self.servers, self.impaired = {}, {}, []
+        self.psms, self.servers, self.impaired, joints = {}, {}, [], {}
         masters, psms = {}, {}
         run = next(_ids)
         for arm, side, name in ((1, "right", "psm1"), (2, "left", "psm2")):
@@ -52,7 +55,8 @@ class LockStep:
             self.stack.callback(device.shutdown)
             psm = EmulatedPsm(self.world, arm, device, cable_stretch=CableStretch(CableStretchConfig(seed=seed + arm)))
             tip = np.linalg.inv(scene.T_world_psm(arm)) @ np.append(PARKED_TIPS[arm], 1.0)
-            psm.reset_joints(aim_joints(tip[:3]), jaw=0.3)
+            joints[arm] = aim_joints(tip[:3])
+            psm.reset_joints(joints[arm], jaw=0.3)
             self.psms[arm] = psm
             server = EmulatedSigma7Server(impairment=LinkImpairment(delay=0.0), seed=arm)
             host, port = server.start()
@@ -71,6 +75,9 @@ class LockStep:
         for server in self.servers.values():
             server.accept()
         self.hands = {1: np.zeros(3), 2: np.zeros(3)}
+        # the operator holds each master aligned with its tool, so that teleoperation engages
+        self.turned = {arm: aligned_master_rotation(link.mapping.R_psm_master, kinematics.forward(joints[arm]))
+                       for arm, link in self.controller.links.items()}
 
     def run(self, seconds, velocity=np.zeros(3)):
         """Tick for `seconds`; the right hand moves at `velocity` (master frame, m/s)."""
@@ -79,7 +86,8 @@ class LockStep:
             now = self.clock.advance(PERIOD)
             self.hands[1] = self.hands[1] + velocity * PERIOD
             for arm, server in self.servers.items():
-                server.publish(now, hand_state(self.hands[arm], velocity if arm == 1 else np.zeros(3)))
+                hand = hand_state(self.hands[arm], velocity if arm == 1 else np.zeros(3))
+                server.publish(now, replace(hand, rotation=self.turned[arm]))
                 server.pump(now)
                 settle(links[arm].master, server)
             for bus in self.impaired:
@@ -109,7 +117,7 @@ def test_the_built_controller_enables_both_arms_and_holds_them():
         for arm, link in bed.controller.links.items():
             assert link.supervisor.state is SupervisorState.ENABLED
             assert link.psm.robot_state == "ENABLED" and link.command is not None
-            assert [e.reason for e in link.supervisor.events] == ["arm enabled"]
+            assert [e.kind for e in link.supervisor.events] == ["arm_enabled", "homed", "engaged"]
             assert link.master.decoder.accepted >= 590
         assert bed.controller.events == []
         for arm, tip in bed.tips().items():

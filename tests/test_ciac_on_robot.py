@@ -8,7 +8,7 @@ from controller.confidence import LinearRampConfidence
 from controller.surgeme import Surgeme
 from controller.teleop import R_CAMERA_MASTER
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world
+from harness.runner import _start_joints, _to_world, aligned_hands, held_at
 from harness.scenarios import load_scenario
 
 
@@ -24,7 +24,9 @@ def _drift_along_wound(controller: str, drift: float = 0.010, lam_max: float = 0
     """Tool displacement along task x when the hand asks for `drift` along it, in Push."""
     scenario = load_scenario("target-reaching")
     start = _to_world(scenario, scenario.task.start)
-    rig = build_rig(scenario, 5, _start_joints(scenario, start))
+    joints = _start_joints(scenario, start)
+    rig = build_rig(scenario, 5, joints)
+    turned = aligned_hands(rig, joints)  # the operator aligns the master with the tool to engage
     try:
         if controller == "ciac":
             x_j = scenario.task.start[0]
@@ -46,7 +48,8 @@ def _drift_along_wound(controller: str, drift: float = 0.010, lam_max: float = 0
             for _ in range(round(seconds / period)):
                 now = rig.clock.advance(period)
                 hand = hand + velocity * period
-                rig.tick(now, period, {1: hand_state(hand, velocity), 2: hand_state(np.zeros(3), np.zeros(3))})
+                rig.tick(now, period, {1: held_at(hand_state(hand, velocity), turned[1]),
+                                       2: held_at(hand_state(np.zeros(3), np.zeros(3)), turned[2])})
 
         run(0.6)
         before = rig.T_world_tip(1)[:3, 3].copy()
@@ -67,7 +70,9 @@ def test_push_reduces_drift_along_the_wound_by_one_minus_lambda():
 
 def test_clutch_holds_the_arm_while_ciac_keeps_its_tick():
     scenario = load_scenario("target-reaching")
-    rig = build_rig(scenario, 6, _start_joints(scenario, _to_world(scenario, scenario.task.start)))
+    joints = _start_joints(scenario, _to_world(scenario, scenario.task.start))
+    rig = build_rig(scenario, 6, joints)
+    turned = aligned_hands(rig, joints)
     try:
         config = CiacConfig(entry_points=((scenario.task.start[0], scenario.task.start[1], 0.0),),
                             workspace_lo=(-0.03, -0.06, -0.01), workspace_hi=(0.12, 0.06, 0.06),
@@ -81,8 +86,8 @@ def test_clutch_holds_the_arm_while_ciac_keeps_its_tick():
             for _ in range(round(seconds / period)):
                 now = rig.clock.advance(period)
                 hand = hand + np.array([0.0, 0.02, 0.0]) * period
-                rig.tick(now, period, {1: hand_state(hand, np.zeros(3), clutch=clutch),
-                                       2: hand_state(np.zeros(3), np.zeros(3))})
+                rig.tick(now, period, {1: held_at(hand_state(hand, np.zeros(3), clutch=clutch), turned[1]),
+                                       2: held_at(hand_state(np.zeros(3), np.zeros(3)), turned[2])})
             if not clutch:
                 q_before = rig.emulated_psms[1].true_joint_positions().copy()
         record = assist.record()

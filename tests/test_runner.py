@@ -5,7 +5,7 @@ import pytest
 from controller.safety import SupervisorState
 from harness.recording import read_messages
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, run_scenario
+from harness.runner import _start_joints, _to_world, aligned_hands, held_at, run_scenario
 from harness.scenarios import load_scenario
 
 
@@ -43,7 +43,9 @@ class _Bench:
     def __init__(self, scenario, seed=3):
         self.scenario = scenario
         start = _to_world(scenario, scenario.task.start)
-        self.rig = build_rig(scenario, seed, _start_joints(scenario, start))
+        joints = _start_joints(scenario, start)
+        self.rig = build_rig(scenario, seed, joints)
+        self.turned = aligned_hands(self.rig, joints)  # aligned with the tools, so teleoperation engages
         self.hand = {1: np.zeros(3), 2: np.zeros(3)}
 
     def run(self, seconds, move=None):
@@ -52,7 +54,8 @@ class _Bench:
             now = rig.clock.advance(self.scenario.period)
             if move is not None:
                 self.hand[1] = self.hand[1] + move * self.scenario.period
-            rig.tick(now, self.scenario.period, {arm: hand_state(p, np.zeros(3)) for arm, p in self.hand.items()})
+            rig.tick(now, self.scenario.period,
+                     {arm: held_at(hand_state(p, np.zeros(3)), self.turned[arm]) for arm, p in self.hand.items()})
 
     def close(self):
         self.rig.close()

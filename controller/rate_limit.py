@@ -1,0 +1,58 @@
+"""Joint velocity bound on the commands: no setpoint further from the last than the arm may move.
+
+Teleoperation increments are small (a hand at 1 m/s, scaled by 0.3, moves a tool tip
+0.15 m from the RCM by about 2 rad/s), so a larger step means a bad input (a jump of the
+master, a blend switching targets, an IK branch flip), not an intention. Each joint's
+step per tick is clipped to `JOINT_VELOCITY_LIMITS * dt`, with dt = min(period,
+`max_dt_factor` * nominal): after a loop overrun the bound grows with the time that
+passed, but never beyond two nominal periods, so a stalled loop cannot license a jump.
+
+The bounds are those of the dVRK PSM's joint trajectories (sawIntuitiveResearchKit):
+180 deg/s outer yaw and pitch, 0.2 m/s insertion, 360 deg/s roll, wrist and jaw.
+At 1 kHz: 3.1 mrad, 0.2 mm and 6.3 mrad per tick.
+"""
+from __future__ import annotations
+
+import math
+
+#: rad/s (m/s for insertion) per joint: yaw, pitch, insertion, roll, wrist pitch, wrist yaw
+JOINT_VELOCITY_LIMITS: tuple[float, ...] = (math.pi, math.pi, 0.2, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+#: rad/s of the jaw
+JAW_VELOCITY_LIMIT = 2 * math.pi
+
+
+class RateLimiter:
+    """Clips each joint's step from the previous command; one per arm."""
+
+    def __init__(self, nominal_period: float = 0.001, max_dt_factor: float = 2.0,
+                 limits: tuple[float, ...] = JOINT_VELOCITY_LIMITS, jaw_limit: float = JAW_VELOCITY_LIMIT) -> None:
+        if not (math.isfinite(nominal_period) and nominal_period > 0):
+            raise ValueError(f"nominal_period must be a finite number of seconds > 0, got {nominal_period!r}")
+        if len(limits) != 6 or not all(math.isfinite(v) and v > 0 for v in (*limits, jaw_limit)):
+            raise ValueError("limits need 6 finite joint velocities > 0 and a finite jaw velocity > 0")
+        self.nominal_period = nominal_period
+        self.max_dt = max_dt_factor * nominal_period
+        self.limits = tuple(limits) + (jaw_limit,)
+
+    def bound(self, period: float) -> float:
+        """The dt the step bound is computed with for a tick of `period` s."""
+        return min(max(period, 0.0), self.max_dt)
+
+    def limit(self, previous: list[float], wanted: list[float], period: float) -> tuple[list[float], int | None]:
+        """(command, joint of the largest clipped excess or None): `wanted` (6 joints + jaw)
+        moved at most its bound from `previous`. The jaw is clipped too but not reported:
+        after engagement it catches up with the gripper, as on the dVRK. Plain floats."""
+        dt = self.bound(period)
+        out = wanted
+        worst, worst_excess = None, 0.0
+        for i, (p, w, v) in enumerate(zip(previous, wanted, self.limits)):
+            step = v * dt
+            delta = w - p
+            if not -step <= delta <= step:  # also a NaN, which holds the joint
+                if out is wanted:
+                    out = list(wanted)
+                out[i] = p + step if delta > 0 else p - step if delta < 0 else p
+                excess = abs(delta) / step if step > 0 and delta == delta else math.inf
+                if i < 6 and excess > worst_excess:  # the jaw catches up silently
+                    worst, worst_excess = i, excess
+        return out, worst
