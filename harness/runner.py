@@ -8,8 +8,10 @@ figure, which is reported, never used. Same scenario and seed: same command dige
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -33,6 +35,15 @@ from harness.scenarios import Scenario
 
 #: where the idle left arm parks its tip (world frame, m): in view, clear of the right arm
 PSM2_PARK = np.array([-0.02, -0.03, 0.03])
+
+
+class TickHook(Protocol):
+    """Something that acts around every lock-step tick: fault injection and wire taps
+    (harness.faults). `before_tick` sees the hands about to be published."""
+
+    def before_tick(self, now: float, rig: Rig, hands: dict[int, Sigma7State]) -> None: ...
+
+    def after_tick(self, now: float, rig: Rig) -> None: ...
 
 
 @dataclass
@@ -163,7 +174,8 @@ def _goals(scenario: Scenario) -> tuple[list[Goal], list[tuple[int, float]]]:
 
 
 def run_scenario(
-    scenario: Scenario, seed: int, out_dir: Path | None = None, controller: str = "traditional", profile: bool = False
+    scenario: Scenario, seed: int, out_dir: Path | None = None, controller: str = "traditional", profile: bool = False,
+    hooks: Sequence[TickHook] = (),
 ) -> RunResult:
     """Run the target-reaching task to completion or to the scenario's time limit."""
     if controller not in ("traditional", "ciac"):
@@ -205,7 +217,12 @@ def run_scenario(
                 finish_tips[index_before] = tip.copy()
             if camera is not None:
                 camera.step(now)
-            rig.tick(now, scenario.period, {1: held_at(hand_state(position, velocity), rotations[1]), 2: idle_hand})
+            hands = {1: held_at(hand_state(position, velocity), rotations[1]), 2: idle_hand}
+            for hook in hooks:
+                hook.before_tick(now, rig, hands)
+            rig.tick(now, scenario.period, hands)
+            for hook in hooks:
+                hook.after_tick(now, rig)
             tip = rig.T_world_tip(1)[:3, 3]
             display.push(now, tip)
             if not operator.done:

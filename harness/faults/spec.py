@@ -1,0 +1,111 @@
+"""Fault scenario files: a base scenario, one fault, the reaction expected and its bound.
+
+A fault file (harness/scenarios/faults/*.yaml) composes with a bundled scenario: the
+base runs as it always does (operator, links, C-IAC, endoscope), cut to `duration`
+simulated seconds, and the fault is injected at `fault.at` through the real parts (the
+bytes of the sigma.7 socket, the PSM emulator's knobs, frames on the joint bus, the
+endoscope's feed, the link's impairment, the loop's period). `expect` names the
+reactions that count as detection (any one of them) and the bound on the latency from
+the fault's onset to the first of them.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from harness.scenarios import SCENARIO_DIR, Scenario, load_scenario
+
+FAULT_DIR = SCENARIO_DIR / "faults"
+
+
+class Reaction(BaseModel):
+    """One observable reaction; exactly one field is set.
+
+    - `state`: the arm's supervisor enters this state (HOLD, FAULT, ...);
+    - `event`: the controller emits an event of this kind (ik_failed, ...);
+    - `reject`: the sigma.7 client's decoder counts a rejection for this reason;
+    - `intact`: the frames the fault touched are all decoded, none lost or refused;
+    - `lambda_at_most`: C-IAC's lambda on the arm is at or below this value.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    state: str | None = None
+    event: str | None = None
+    reject: str | None = None
+    intact: bool | None = None
+    lambda_at_most: float | None = Field(None, ge=0.0, le=1.0)
+
+    @model_validator(mode="after")
+    def _one(self) -> Reaction:
+        set_fields = [k for k, v in self.model_dump().items() if v is not None]
+        if len(set_fields) != 1:
+            raise ValueError(f"a reaction names exactly one of state, event, reject, intact, lambda_at_most; got {set_fields}")
+        return self
+
+    def describe(self) -> str:
+        key, value = next((k, v) for k, v in self.model_dump().items() if v is not None)
+        return f"{key} {value}"
+
+
+class Expectation(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    any_of: list[Reaction] = Field(..., min_length=1)
+    bound: float = Field(..., gt=0.0, description="s from the fault's onset to the first reaction")
+    why: str = Field("", description="where the bound comes from")
+
+
+class FaultInjection(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kind: str
+    at: float = Field(..., ge=0.0, description="simulated s at which the injection starts")
+    arm: Literal[1, 2] = 1
+    params: dict[str, Any] = {}
+
+
+class FaultScenario(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    description: str = ""
+    base: str = Field(..., description="the bundled scenario it composes with, e.g. target-reaching")
+    controller: Literal["traditional", "ciac"] = "traditional"
+    duration: float = Field(..., gt=0.0, le=10.0, description="simulated s the run lasts")
+    fault: FaultInjection
+    expect: Expectation
+
+    @model_validator(mode="after")
+    def _inside(self) -> FaultScenario:
+        if not self.fault.at < self.duration:
+            raise ValueError(f"fault at {self.fault.at} s does not happen within the run's {self.duration} s")
+        return self
+
+    def base_scenario(self) -> Scenario:
+        """The base scenario cut to this run's duration."""
+        return load_scenario(self.base).model_copy(update={"time_limit": self.duration})
+
+
+def load_fault(path: Path) -> FaultScenario:
+    with path.open() as f:
+        data = yaml.safe_load(f)
+    try:
+        return FaultScenario.model_validate(data)
+    except Exception as error:  # pydantic names the field; add the file
+        raise ValueError(f"{path}: {error}") from error
+
+
+def load_faults(directory: Path = FAULT_DIR, names: list[str] | None = None) -> list[FaultScenario]:
+    """Every fault file in `directory` (sorted by file name), or only those `names`."""
+    faults = [load_fault(p) for p in sorted(directory.glob("*.yaml"))]
+    if names:
+        known = {f.name for f in faults}
+        missing = sorted(set(names) - known)
+        if missing:
+            raise ValueError(f"no fault scenario named {missing}; known: {sorted(known)}")
+        faults = [f for f in faults if f.name in names]
+    return faults
