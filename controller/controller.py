@@ -13,9 +13,10 @@ are counted in `repeats`; the budget and camera kinds are reported on each switc
 
 | kind         | detected when                                   | reaction                          |
 |--------------|-------------------------------------------------|-----------------------------------|
-| refused      | a master sample non-finite or non-orthonormal,  | hold the last setpoint this tick; |
-|              | a target rotation non-orthonormal, a non-finite | refused samples count towards the |
-|              | jaw or a command the client refuses; same tick  | supervisor's reject budget (HOLD) |
+| refused      | a master sample non-finite or non-orthonormal   | hold the last setpoint (a bad     |
+|              | (same tick), a target rotation non-orthonormal, | sample also puts the arm in HOLD: |
+|              | a non-finite jaw or a command the client        | `master_invalid`)                 |
+|              | refuses; same tick                              |                                   |
 | ik_failed    | the target is outside the workspace (nearer the | keep the last setpoint            |
 |              | RCM than 45 mm, unreachable, beyond a joint     |                                   |
 |              | limit) or the IK fails; same tick               |                                   |
@@ -133,7 +134,6 @@ class ArmLink:
     budget: LinkBudget = field(default_factory=LinkBudget)
     sample: object = None  # the master sample judged last
     sample_ok: bool = False
-    refused_samples: int = 0
 
 
 def _integrity_rejects(master) -> int:
@@ -240,7 +240,6 @@ class Controller:
         if state_m is None:
             return
         if not link.sample_ok:
-            link.refused_samples += 1
             self._event(now, link.arm, "refused", "master sample non-finite or its rotation not orthonormal")
             return
         budget = link.budget
@@ -254,7 +253,8 @@ class Controller:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
         h.master_age = master.age()
-        h.master_rejects = _integrity_rejects(master) + link.refused_samples
+        h.master_rejects = _integrity_rejects(master)
+        h.master_valid = usable or state_m is None
         h.present = usable and state_m.present
         h.clutch = usable and state_m.clutch
         h.psm_state, h.psm_fault = psm.robot_state, psm.fault_code
@@ -280,18 +280,19 @@ class Controller:
         if link.command is None:
             return
         assist = self.assistance.get(link.arm)
+        autonomy = link.budget.ok and (self.camera is None or self.camera.watch.ok)
         if state is not _S.ENABLED or not usable:
             if link.mapping.engaged:
                 link.mapping.disengage()
             if assist is not None and usable:  # its confidence keeps following the camera
-                assist.target(now, link.arm, self._pose(link), psm.measured_cp().T, state_m, live=False)
+                assist.target(now, link.arm, self._pose(link), psm.measured_cp().T, state_m, live=False,
+                              autonomy=autonomy)
             self._hold(link)
             return
         if not link.mapping.engaged:
             link.mapping.engage(state_m.position, state_m.rotation, self._pose(link))
         target = link.mapping.target(state_m.position, state_m.rotation)
         if assist is not None:
-            autonomy = link.budget.ok and (self.camera is None or self.camera.watch.ok)
             target = assist.target(now, link.arm, target, psm.measured_cp().T, state_m, autonomy=autonomy)
         self._servo(now, period, link, target, state_m.gripper_angle)
 

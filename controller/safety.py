@@ -19,9 +19,11 @@ States and transitions (checked in this order every tick; the first that applies
 | DISABLED                  | fresh heartbeat reports ENABLED (`arm_enabled`)                 | HOMING   |
 | HOMING                    | measured joints taken as the held setpoint (`homed`)            | ALIGNING |
 | ALIGNING, ENABLED         | master silent past `watchdog` (`master_silent`; a master never | HOLD     |
-|                           | heard from keeps ALIGNING waiting) or decoder                  |          |
-|                           | integrity rejects over their budget (`master_rejects`)          |          |
-| HOLD                      | master fresh and rejects quiet again (`master_back`)            | ALIGNING |
+|                           | heard from keeps ALIGNING waiting), newest sample non-finite   |          |
+|                           | or not a rotation (`master_invalid`), or `reject_limit`        |          |
+|                           | integrity rejects within `reject_window` (`master_rejects`)    |          |
+| HOLD                      | master fresh and valid, no reject for `reject_window`           | ALIGNING |
+|                           | (`master_back`)                                                 |          |
 | ENABLED                   | clutch pressed (`clutch`) or operator absent (`absent`)         | ALIGNING |
 | ALIGNING                  | present, no clutch, master within `align_tolerance` of the      | ENABLED  |
 |                           | tool (`engaged`)                                                |          |
@@ -38,8 +40,10 @@ homing move is not needed: nothing moves); ALIGNING and HOLD repeat the last set
 DISABLE and then nothing at all. HOMING is left within one tick of the first joint state.
 
 Detection bounds (defaults): master silent -> HOLD `watchdog` (30 ms) after the last
-valid sample arrived; decoder rejects -> HOLD on the tick the `reject_limit`-th (3)
-integrity reject is read within the leak (10 rejects/s); heartbeat -> FAULT
+valid sample arrived; an invalid sample -> HOLD on the tick it is read; decoder rejects
+-> HOLD on the tick the `reject_limit`-th (3) integrity reject within `reject_window`
+(100 ms) is read (ordering rejects, i.e. duplicate, old or stale, are only refused by
+the decoder: a jittery link reorders frames without being broken); heartbeat -> FAULT
 `heartbeat_timeout` (100 ms) after the last heartbeat; fault frame, BOOT or error frame
 -> FAULT on the tick it is read (<= 1 ms after it reaches the bus); bus-off ->
 FAULT after `send_error_ticks` (3) ticks. The controller's own events (ControllerEvent
@@ -51,6 +55,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from controller.alignment import ALIGN_TOLERANCE
@@ -89,6 +94,7 @@ class ArmHealth:
 
     master_age: float = math.inf  # s since the newest valid master sample arrived
     master_rejects: int = 0  # integrity rejects counted by the master's decoder (cumulative)
+    master_valid: bool = True  # the newest sample is finite with an orthonormal rotation
     present: bool = False
     clutch: bool = False
     alignment: float = math.inf  # rad between master and tool (computed while ALIGNING)
@@ -112,26 +118,27 @@ class ArmSupervisor:
         *,
         state_timeout: float = 0.100,
         align_tolerance: float = ALIGN_TOLERANCE,
-        reject_limit: float = 3.0,
-        reject_leak: float = 10.0,
+        reject_limit: int = 3,
+        reject_window: float = 0.100,
         send_error_ticks: int = 3,
     ) -> None:
         for name, value in (("watchdog", watchdog), ("heartbeat_timeout", heartbeat_timeout),
                             ("state_timeout", state_timeout), ("align_tolerance", align_tolerance),
-                            ("reject_limit", reject_limit), ("reject_leak", reject_leak)):
+                            ("reject_window", reject_window)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        if send_error_ticks < 1:
-            raise ValueError(f"send_error_ticks must be >= 1, got {send_error_ticks!r}")
+        if send_error_ticks < 1 or reject_limit < 1:
+            raise ValueError(f"send_error_ticks and reject_limit must be >= 1, got {send_error_ticks!r}, "
+                             f"{reject_limit!r}")
         self.arm = arm
         self.watchdog, self.heartbeat_timeout, self.state_timeout = watchdog, heartbeat_timeout, state_timeout
         self.align_tolerance = align_tolerance
-        self.reject_limit, self.reject_leak, self.send_error_ticks = reject_limit, reject_leak, send_error_ticks
+        self.reject_limit, self.reject_window, self.send_error_ticks = reject_limit, reject_window, send_error_ticks
         self.state = SupervisorState.DISABLED
         self.events: list[SafetyEvent] = []
-        self._baseline: tuple[int, int, int] | None = None  # rejects, bus errors, send errors at (re)start
-        self._reject_level = 0.0
-        self._last_now: float | None = None
+        self._rebase = True  # take the next tick's counters as the baseline
+        self._seen_rejects = self._seen_bus = self._seen_sends = 0  # the counters at the last tick
+        self._rejects: deque[float] = deque(maxlen=reject_limit)  # times of the latest integrity rejects
         self._send_error_streak = 0
 
     def _go(self, now: float, state: SupervisorState, kind: str, reason: str) -> None:
@@ -146,23 +153,25 @@ class ArmSupervisor:
     def reset(self, now: float) -> None:
         """The operator's explicit acknowledgement of a fault: back to DISABLED, counters rebased."""
         self._go(now, SupervisorState.DISABLED, "reset", "reset by operator")
-        self._baseline = None
-        self._reject_level = 0.0
+        self._rebase = True
+        self._rejects.clear()
         self._send_error_streak = 0
 
-    def _counts(self, h: ArmHealth, elapsed: float) -> tuple[int, int]:
-        """(new bus errors, new send errors) since the last tick; updates the reject leak."""
-        if self._baseline is None:
-            self._baseline = (h.master_rejects, h.bus_errors, h.send_errors)
-        rejects, bus, sends = self._baseline
+    def _counts(self, now: float, h: ArmHealth) -> int:
+        """New bus errors since the last tick; notes new rejects and refused sends."""
+        if self._rebase:
+            self._seen_rejects, self._seen_bus, self._seen_sends, self._rebase = (
+                h.master_rejects, h.bus_errors, h.send_errors, False)
         # a reconnect restarts the decoder's counters: a smaller count is all new
-        new_rejects = h.master_rejects - rejects if h.master_rejects >= rejects else h.master_rejects
-        new_bus = h.bus_errors - bus if h.bus_errors >= bus else h.bus_errors
-        new_sends = h.send_errors - sends if h.send_errors >= sends else h.send_errors
-        self._baseline = (h.master_rejects, h.bus_errors, h.send_errors)
-        self._reject_level = max(0.0, self._reject_level - self.reject_leak * elapsed) + new_rejects
+        new_rejects = h.master_rejects - self._seen_rejects if h.master_rejects >= self._seen_rejects \
+            else h.master_rejects
+        new_bus = h.bus_errors - self._seen_bus if h.bus_errors >= self._seen_bus else h.bus_errors
+        new_sends = h.send_errors - self._seen_sends if h.send_errors >= self._seen_sends else h.send_errors
+        self._seen_rejects, self._seen_bus, self._seen_sends = h.master_rejects, h.bus_errors, h.send_errors
+        for _ in range(min(new_rejects, self.reject_limit)):
+            self._rejects.append(now)
         self._send_error_streak = self._send_error_streak + 1 if new_sends else 0
-        return new_bus, new_sends
+        return new_bus
 
     def _fault_reason(self, h: ArmHealth, new_bus: int) -> tuple[str, str] | None:
         arm = self.arm
@@ -186,9 +195,7 @@ class ArmSupervisor:
 
     def evaluate(self, now: float, h: ArmHealth) -> SupervisorState:
         """The state for this tick, after the transitions of the module docstring."""
-        elapsed = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
-        self._last_now = now
-        new_bus, _ = self._counts(h, elapsed)
+        new_bus = self._counts(now, h)
         state = self.state
         if state is SupervisorState.FAULT:
             return state
@@ -203,11 +210,13 @@ class ArmSupervisor:
                 self._go(now, SupervisorState.ALIGNING, "homed", "holding the measured joints")
         elif h.master_age > self.watchdog and (h.master_age != math.inf or state is not SupervisorState.ALIGNING):
             self._go(now, SupervisorState.HOLD, "master_silent", f"master stream silent for {h.master_age * 1e3:.0f} ms")
-        elif self._reject_level >= self.reject_limit:
-            self._go(now, SupervisorState.HOLD, "master_rejects",
-                     f"master decoder rejected {self._reject_level:.1f} frames (limit {self.reject_limit:g})")
+        elif not h.master_valid:
+            self._go(now, SupervisorState.HOLD, "master_invalid", "master sample non-finite or not a rotation")
+        elif len(self._rejects) == self.reject_limit and now - self._rejects[0] <= self.reject_window:
+            self._go(now, SupervisorState.HOLD, "master_rejects", f"master decoder rejected {self.reject_limit} "
+                     f"frames within {(now - self._rejects[0]) * 1e3:.0f} ms")
         elif state is SupervisorState.HOLD:
-            if self._reject_level == 0.0:
+            if not self._rejects or now - self._rejects[-1] > self.reject_window:
                 self._go(now, SupervisorState.ALIGNING, "master_back", "master stream fresh again")
         elif state is SupervisorState.ENABLED:
             if h.clutch:
