@@ -16,7 +16,7 @@ def _run(seed, steps=120):
     labels = np.repeat([Surgeme.POSITIONING, Surgeme.PUSH, Surgeme.PULL, Surgeme.HAND_OFF], steps // 4)
     return {"name": recording_name("expert", seed), "operator": "expert", "seed": seed,
             "kinematics": rng.normal(size=(steps, 76)) * 1e-3, "labels": labels, "completed": True,
-            "throws_completed": 1, "total_time_s": steps / 20.0, "real_time_factor": 3.0}
+            "throws_completed": 1, "sim_time_s": steps / 20.0, "real_time_factor": 3.0}
 
 
 def test_written_recordings_read_back_exactly_and_fold(tmp_path):

@@ -21,7 +21,7 @@ def _run(name, skill, controller, seed, total, perp, accuracy=None, throws=4, co
     truth = (np.arange(steps) // 40) % 5
     return {
         "participant": name, "skill": skill, "seed": seed, "controller": controller, "completed": completed,
-        "throws_completed": throws, "total_time_s": total, "throw_times_s": [total / throws] * throws,
+        "throws_completed": throws, "total_time_s": total, "sim_time_s": total, "throw_times_s": [total / throws] * throws,
         "surgeme_times_s": {"Positioning": 0.1 * total, "Push": 0.2 * total, "Pull": 0.3 * total,
                             "Hand-off": 0.25 * total, "Other": 0.15 * total},
         "push_perpendicularity_deg": {"mean": perp, "std": 1.0, "max": perp + 3},

@@ -83,7 +83,7 @@ def record(job: tuple[str, str, int, int | None]) -> dict[str, Any]:
     result = run_suture(load_scenario(scenario), seed, controller="traditional", skill=operator, throws=throws)
     return {"name": recording_name(operator, seed), "operator": operator, "seed": seed, "kinematics": result.kinematics_20hz,
             "labels": result.labels_20hz, "completed": bool(result.completed),
-            "throws_completed": int(result.throws_completed), "total_time_s": float(result.total_time_s),
+            "throws_completed": int(result.throws_completed), "sim_time_s": float(result.sim_time_s),
             "real_time_factor": float(result.real_time_factor)}
 
 
@@ -131,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
 
     def done(job: tuple, run: dict[str, Any]) -> None:
         print(f"{run['name']}: {'completed' if run['completed'] else 'NOT completed'}, "
-              f"{run['throws_completed']} throws, {run['total_time_s']:.1f} s simulated, "
+              f"{run['throws_completed']} throws, {run['sim_time_s']:.1f} s simulated, "
               f"{len(run['labels'])} rows, {run['real_time_factor']:.2f}x real time", flush=True)
 
     try:

@@ -82,7 +82,7 @@ def _bus(args: argparse.Namespace) -> int:
 def _controller(args: argparse.Namespace) -> int:
     from harness.fuzzing.controller_machine import run_controller_fuzz
 
-    report = run_controller_fuzz(args.examples, args.steps, args.seed)
+    report = run_controller_fuzz(args.examples, args.steps)  # derandomized: --seed does not apply
     print(f"controller: {report.runs} runs, {report.ticks} ticks, {report.setpoints} setpoints checked on the bus, "
           f"{report.moving} of them moving")
     print(f"  rule counts: {_counts(report.rules)}")

@@ -89,7 +89,7 @@ def _progress(job: SutureJob, run: dict) -> None:
     acc = run["online_accuracy"]
     print(f"{job.participant.name:>3} {job.participant.skill:<12} {job.controller:<11} "
           f"{'completed' if run['completed'] else 'NOT completed'} {run['throws_completed']} throws, "
-          f"{run['total_time_s']:.1f} s, Push perpendicularity "
+          f"{run['sim_time_s']:.1f} s, Push perpendicularity "
           f"{'-' if perp is None else f'{perp:.1f}'} deg, online accuracy "
           f"{'-' if acc is None else f'{100 * acc:.1f} %'}, {run['real_time_factor']:.2f}x real time", flush=True)
 

@@ -69,7 +69,8 @@ def trajectories_figure(runs: list[dict[str, Any]], path: Path) -> Path:
                 style = "-" if "right" in arm else ":"
                 ax.plot(tip[:, 0] * 1e3, tip[:, 1] * 1e3, style, color=colour, lw=0.6,
                         label=r["participant"] if "right" in arm else None)
-        ax.set(title=f"{_NAMES[controller]}: tool tips (solid PSM1, dotted PSM2)", xlabel="x (mm)", ylabel="y (mm)")
+        ax.set(title=f"{_NAMES[controller]}: tool tips (solid PSM1, dotted PSM2)", xlabel="x in the PSM base (mm)",
+               ylabel="y in the PSM base (mm)")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=7, ncol=2)
     return _save(fig, path)

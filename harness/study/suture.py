@@ -89,13 +89,14 @@ def run_suture_job(job: SutureJob) -> dict[str, Any]:
     return {
         "participant": p.name, "skill": p.skill, "seed": p.seed, "controller": job.controller,
         "completed": bool(result.completed), "throws_completed": int(result.throws_completed),
-        "total_time_s": float(result.total_time_s), "throw_times_s": [float(t) for t in result.throw_times_s],
+        "total_time_s": float(result.total_time_s) if result.completed else None,
+        "sim_time_s": float(result.sim_time_s), "throw_times_s": [float(t) for t in result.throw_times_s],
         "surgeme_times_s": {k: float(v) for k, v in result.surgeme_times_s.items()},
         "push_perpendicularity_deg": dict(result.push_perpendicularity_deg),
         "online_accuracy": None if result.online_accuracy is None else float(result.online_accuracy),
         "lambda_stats": result.lambda_stats, "real_time_factor": float(result.real_time_factor),
         "timeline": timeline_arrays(result.timeline),
-        "tips": {arm: kinematics[:, c:c + 3] for arm, c in PSM_POSITION_COLUMNS.items()},
+        "tips": {arm: kinematics[:, c:c + 3] for arm, c in PSM_POSITION_COLUMNS.items()},  # in each PSM's base
     }
 
 
