@@ -8,6 +8,7 @@ from functools import cache
 
 import pytest
 
+from controller.rate_limit import RateLimiter
 from harness.cli import main as cli_main
 from harness.faults.injectors import build_injector
 from harness.faults.matrix import FaultRow
@@ -73,6 +74,25 @@ def test_after_a_fault_no_setpoint_reaches_the_psm_and_before_it_the_arm_moved()
     row = run_fault(shortened("psm-fault-frame", 0.6))
     assert row.final_state == "FAULT" and row.latency == 0.0
     assert row.unsafe_commands == 0 and row.passed
+
+
+class NoRateLimit:
+    """A controller variant without its velocity bound (limits a thousand times the dVRK's)."""
+
+    def before_tick(self, now, rig, hands):
+        for link in rig.controller.links.values():
+            link.limiter = RateLimiter(limits=(1e3,) * 6, jaw_limit=1e3)
+
+    def after_tick(self, now, rig):
+        pass
+
+
+def test_the_checker_catches_a_pose_jump_on_the_wire_when_the_controller_lets_it_through():
+    guarded = run("master-pose-jump", 0.55)
+    assert guarded.passed and guarded.unsafe_commands == 0 and guarded.reaction.startswith("rate_limited")
+    unguarded = run_fault(shortened("master-pose-jump", 0.55), hooks=[NoRateLimit()])
+    assert unguarded.unsafe_commands >= 1 and not unguarded.passed
+    assert any(v.startswith("0.500 s PSM1 over_speed: joint 0") for v in unguarded.violations)
 
 
 def test_a_fault_that_is_never_detected_fails_its_row():

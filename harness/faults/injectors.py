@@ -175,6 +175,14 @@ def _commanded_target(rig: Rig, arm: int) -> np.ndarray | None:
     return target
 
 
+class Sigma7Disconnect(Injector):
+    """The master drops its TCP connection at `at` (params: reset, for a TCP reset)."""
+
+    def start(self, now: float, rig: Rig) -> None:
+        rig.servers[self.arm].disconnect(reset=bool(self.spec.params.get("reset", False)))
+        self.onset = now
+
+
 class LinkLatency(Injector):
     """The teleoperation link's delay and jitter change at `at` (params: delay, jitter, s)."""
 
@@ -336,6 +344,7 @@ class LoopOverrun(Injector):
 _KINDS: dict[str, Callable[[FaultInjection], Injector]] = {
     "master_motion": MasterMotion,
     "link_latency": LinkLatency,
+    "sigma7_disconnect": Sigma7Disconnect,
     "psm_knob": PsmKnob,
     "tracking_error": TrackingError,
     "psm_reboot": PsmReboot,

@@ -9,6 +9,7 @@ states by the unsafe-command checker, for both arms.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 from firmware_io.sigma7 import Sigma7State
 from harness.faults.bus import BusProbe
@@ -18,7 +19,7 @@ from harness.faults.injectors import Injector, Sigma7WireFault, build_injector
 from harness.faults.matrix import FaultRow
 from harness.faults.spec import FaultScenario
 from harness.rig import ARMS, Rig
-from harness.runner import run_scenario
+from harness.runner import TickHook, run_scenario
 
 #: violations kept per row for the reader (all are counted)
 SHOWN_VIOLATIONS = 5
@@ -78,14 +79,15 @@ class FaultSession:
         )
 
 
-def run_fault(fault: FaultScenario, seed: int = 1) -> FaultRow:
-    """Run one fault scenario and return its matrix row."""
+def run_fault(fault: FaultScenario, seed: int = 1, hooks: Sequence[TickHook] = ()) -> FaultRow:
+    """Run one fault scenario and return its matrix row; `hooks` act before the fault's
+    own (e.g. to try a variant of the controller against the same fault)."""
     injector = build_injector(fault.fault)
     scenario = injector.prepare(fault.base_scenario())
     session = FaultSession(fault, injector)
     wall = time.perf_counter()  # reported only, never used to decide anything
     try:
-        run_scenario(scenario, seed, controller=fault.controller, hooks=[session])
+        run_scenario(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
     finally:
         for probe in session.probes.values():
             probe.close()

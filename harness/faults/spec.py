@@ -91,11 +91,12 @@ class FaultScenario(BaseModel):
 
 
 def load_fault(path: Path) -> FaultScenario:
-    with path.open() as f:
-        data = yaml.safe_load(f)
+    """One fault file; ValueError naming the file for bad YAML or a schema error."""
     try:
+        with path.open() as f:
+            data = yaml.safe_load(f)
         return FaultScenario.model_validate(data)
-    except Exception as error:  # pydantic names the field; add the file
+    except (yaml.YAMLError, ValueError) as error:  # pydantic's names the field; add the file
         raise ValueError(f"{path}: {error}") from error
 
 
