@@ -43,18 +43,17 @@ import numpy as np
 
 from controller import kinematics
 from controller.alignment import aligned_master_rotation, alignment_angle
-from controller.link_budget import CameraWatch, LinkBudget
+from controller.arm_link import ArmCommand, ArmLink, integrity_rejects, sample_ok
+from controller.link_budget import CameraWatch
 from controller.loop_timing import LoopTiming
-from controller.rate_limit import RateLimiter
-from controller.safety import ArmHealth, ArmSupervisor, SafetyEvent, SupervisorState
+from controller.safety import SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
 from controller.tool_motion import ToolMotion
-from controller.tracking import TrackingMonitor
 from controller.vision import MarkerTracker, Refusal, VisionResult
 from firmware_io.endoscope import FrameSource
 from firmware_io.psm_bus import PsmNotReady
 from firmware_io.psm_limits import JAW_LIMITS, limit_violation
-from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
+from firmware_io.sigma7_frames import ORTHONORMAL_TOL, Buttons, rotation_error
 
 if TYPE_CHECKING:  # torch loads only where a recogniser is really used
     from controller.recognition.online import OnlineSurgemeClassifier
@@ -64,6 +63,7 @@ if TYPE_CHECKING:  # torch loads only where a recogniser is really used
 ENABLE_RETRY = 0.1
 _S = SupervisorState
 _CAMERA_FAULTS = (Refusal.FROZEN, Refusal.STALE)
+_PRESENCE, _CLUTCH = Buttons.PRESENCE.value, Buttons.CLUTCH.value
 
 
 class Assistance(Protocol):
@@ -94,62 +94,11 @@ class CameraInput:
 
 
 @dataclass
-class ArmCommand:
-    """The last joint setpoint sent to one arm; `values` is the same as 7 plain floats."""
-
-    q: np.ndarray
-    jaw: float
-    values: list[float]
-    pose: np.ndarray | None = None  # forward(q), computed when first needed
-    wanted: list[float] | None = None  # the master rotation aligned with this pose (row-major)
-
-    @classmethod
-    def of(cls, values: list[float]) -> ArmCommand:
-        return cls(np.array(values[:6]), values[6], values)
-
-
-@dataclass
 class ControllerEvent:
     time: float
     arm: int
     kind: str
     detail: str
-
-
-@dataclass
-class ArmLink:
-    """One master paired with one PSM, the mapping between them, and their monitors."""
-
-    arm: int
-    master: object  # firmware_io.sigma7.Sigma7Client (reads its decoder's reject counts)
-    psm: object  # firmware_io.psm_bus.PsmJoints
-    mapping: TeleopMapping
-    supervisor: ArmSupervisor
-    command: ArmCommand | None = None
-    enable_sent_at: float | None = None
-    disable_sent: bool = False
-    health: ArmHealth = field(default_factory=ArmHealth)
-    limiter: RateLimiter = field(default_factory=RateLimiter)
-    tracking: TrackingMonitor = field(default_factory=TrackingMonitor)
-    budget: LinkBudget = field(default_factory=LinkBudget)
-    sample: object = None  # the master sample judged last
-    sample_ok: bool = False
-
-
-def _integrity_rejects(master) -> int:
-    """The master decoder's rejects that mean a broken stream (not the ordering ones)."""
-    c = master.decoder.rejected
-    return c.total() - c["duplicate_sequence"] - c["old_sequence"] - c["stale_timestamp"]
-
-
-def _sample_ok(state) -> bool:
-    """A master sample with finite values and an orthonormal, right-handed rotation."""
-    p = state.position.tolist()
-    if not (math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2])
-            and math.isfinite(state.gripper_angle)):
-        return False
-    err, det = rotation_error(state.rotation.ravel().tolist())
-    return err < ORTHONORMAL_TOL and det > 0.0
 
 
 class Controller:
@@ -236,7 +185,9 @@ class Controller:
     def _judge_sample(self, now: float, link: ArmLink, state_m) -> None:
         """Check a new master sample once, and time it against the link budget."""
         link.sample = state_m
-        link.sample_ok = state_m is not None and _sample_ok(state_m)
+        link.sample_ok = ok = state_m is not None and sample_ok(state_m)
+        buttons = state_m.buttons.value if ok else 0  # a plain int: enum flag arithmetic costs microseconds
+        link.present, link.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
         if state_m is None:
             return
         if not link.sample_ok:
@@ -253,10 +204,9 @@ class Controller:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
         h.master_age = master.age()
-        h.master_rejects = _integrity_rejects(master)
+        h.master_rejects = integrity_rejects(master)
         h.master_valid = usable or state_m is None
-        h.present = usable and state_m.present
-        h.clutch = usable and state_m.clutch
+        h.present, h.clutch = link.present, link.clutch
         h.psm_state, h.psm_fault = psm.robot_state, psm.fault_code
         h.heartbeat_age, h.state_age = psm.heartbeat_age(), psm.state_age()
         h.bus_errors, h.send_errors = psm.bus_errors, psm.send_errors

@@ -52,7 +52,7 @@ class RateLimiter:
                 if out is wanted:
                     out = list(wanted)
                 out[i] = p + step if delta > 0 else p - step if delta < 0 else p
-                excess = abs(delta) / step if step > 0 and delta == delta else math.inf
+                excess = abs(delta) / step if step > 0 and not math.isnan(delta) else math.inf
                 if i < 6 and excess > worst_excess:  # the jaw catches up silently
                     worst, worst_excess = i, excess
         return out, worst

@@ -4,14 +4,21 @@ The devices are in-process fakes (test_controller_faults_support); the master's 
 through the real sigma.7 decoder. Rig-level versions over TCP, CAN and pybullet are in
 test_controller_faults_rig.py.
 """
+import itertools
 import math
 
 import numpy as np
 import pytest
+from test_controller_faults_support import (
+    PERIOD,
+    Q0,
+    Bed,
+    engaged_bed,
+    rotation_about_z,
+)
 
 from controller.rate_limit import JOINT_VELOCITY_LIMITS
 from firmware_io.sigma7_frames import Buttons, Sigma7State, encode_state
-from test_controller_faults_support import PERIOD, Q0, Bed, engaged_bed, rotation_about_z
 
 
 def _setpoints_after(bed, t):
@@ -138,7 +145,7 @@ def test_a_pose_jump_is_rate_limited_to_the_joint_velocity_bound_and_flagged():
     bed.run(0.3)
     steps = [b[1] for b in bed.psm.setpoints[before - 1:]]
     bounds = [v * PERIOD * (1 + 1e-9) for v in JOINT_VELOCITY_LIMITS]
-    worst = max(abs(b[i] - a[i]) / bounds[i] for a, b in zip(steps, steps[1:]) for i in range(6))
+    worst = max(abs(b[i] - a[i]) / bounds[i] for a, b in itertools.pairwise(steps) for i in range(6))
     assert 0.99 < worst <= 1.0  # the bound was reached and never exceeded
     limited = bed.events("rate_limited")
     assert len(limited) == 1 and limited[0].time == pytest.approx(0.021)

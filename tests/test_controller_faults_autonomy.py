@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from test_controller_faults_support import PERIOD, engaged_bed
 
 from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
@@ -14,7 +15,6 @@ from controller.teleop import TeleopMapping
 from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel, Frame
 from firmware_io.sigma7_frames import Buttons, Sigma7State
-from test_controller_faults_support import PERIOD, engaged_bed
 
 
 class Recording:

@@ -22,7 +22,13 @@ from controller.teleop import TeleopMapping
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_bus import JointState, Pose
 from firmware_io.psm_limits import limit_violation
-from firmware_io.sigma7_frames import Buttons, FrameType, Sigma7State, StreamDecoder, encode_state
+from firmware_io.sigma7_frames import (
+    Buttons,
+    FrameType,
+    Sigma7State,
+    StreamDecoder,
+    encode_state,
+)
 
 PERIOD = 0.001
 Q0 = [0.1, -0.1, 0.12, 0.2, 0.1, -0.1, 0.3]  # six joints and the jaw, well inside the limits

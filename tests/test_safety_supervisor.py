@@ -3,7 +3,8 @@ import math
 
 import pytest
 
-from controller.safety import ArmHealth, ArmSupervisor, SupervisorState as S
+from controller.safety import ArmHealth, ArmSupervisor
+from controller.safety import SupervisorState as S
 
 
 def _healthy(**changes) -> ArmHealth:

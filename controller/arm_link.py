@@ -1,0 +1,74 @@
+"""One master-PSM pair as the controller holds it: devices, mapping, supervisor, monitors, command.
+
+Kept apart from the control loop (controller.controller) so that the loop reads as the
+sequence of decisions it makes each tick. `judge_rejects` and `sample_ok` are the two
+checks on what a master sends: the decoder's integrity rejects (what the supervisor's
+HOLD budget counts) and a sample's own validity (finite values, a proper rotation),
+checked again here because not every master validates as `Sigma7Client`'s decoder does.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.link_budget import LinkBudget
+from controller.rate_limit import RateLimiter
+from controller.safety import ArmHealth, ArmSupervisor
+from controller.teleop import TeleopMapping
+from controller.tracking import TrackingMonitor
+from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
+
+
+@dataclass
+class ArmCommand:
+    """The last joint setpoint sent to one arm; `values` is the same as 7 plain floats."""
+
+    q: np.ndarray
+    jaw: float
+    values: list[float]
+    pose: np.ndarray | None = None  # forward(q), computed when first needed
+    wanted: list[float] | None = None  # the master rotation aligned with this pose (row-major)
+
+    @classmethod
+    def of(cls, values: list[float]) -> ArmCommand:
+        return cls(np.array(values[:6]), values[6], values)
+
+
+@dataclass
+class ArmLink:
+    """One master paired with one PSM, the mapping between them, and their monitors."""
+
+    arm: int
+    master: object  # firmware_io.sigma7.Sigma7Client (reads its decoder's reject counts)
+    psm: object  # firmware_io.psm_bus.PsmJoints
+    mapping: TeleopMapping
+    supervisor: ArmSupervisor
+    command: ArmCommand | None = None
+    enable_sent_at: float | None = None
+    disable_sent: bool = False
+    health: ArmHealth = field(default_factory=ArmHealth)
+    limiter: RateLimiter = field(default_factory=RateLimiter)
+    tracking: TrackingMonitor = field(default_factory=TrackingMonitor)
+    budget: LinkBudget = field(default_factory=LinkBudget)
+    sample: object = None  # the master sample judged last
+    sample_ok: bool = False
+    present: bool = False  # of the sample judged last, if it is ok
+    clutch: bool = False
+
+
+def integrity_rejects(master) -> int:
+    """The master decoder's rejects that mean a broken stream (not the ordering ones)."""
+    c = master.decoder.rejected
+    return c.total() - c["duplicate_sequence"] - c["old_sequence"] - c["stale_timestamp"]
+
+
+def sample_ok(state) -> bool:
+    """A master sample with finite values and an orthonormal, right-handed rotation."""
+    p = state.position.tolist()
+    if not (math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2])
+            and math.isfinite(state.gripper_angle)):
+        return False
+    err, det = rotation_error(state.rotation.ravel().tolist())
+    return err < ORTHONORMAL_TOL and det > 0.0
