@@ -15,7 +15,9 @@ from firmware_io.sigma7 import Sigma7State
 from harness.faults.bus import BusProbe
 from harness.faults.checker import StateTimeline, check_commands
 from harness.faults.detect import Detector
-from harness.faults.injectors import Injector, Sigma7WireFault, build_injector
+from harness.faults.injector import Injector
+from harness.faults.injectors import build_injector
+from harness.faults.master_faults import Sigma7WireFault
 from harness.faults.matrix import FaultRow
 from harness.faults.spec import FaultScenario
 from harness.rig import ARMS, Rig
