@@ -22,7 +22,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    faults = load_faults(args.dir, args.only)
+    try:
+        faults = load_faults(args.dir, args.only)
+    except ValueError as error:  # a bad file or an unknown name: the message says which
+        print(f"ciac-harness faults: {error}")
+        return 2
     if not faults:
         print(f"no fault scenario files in {args.dir}")
         return 2

@@ -16,6 +16,7 @@ class FaultRow:
     injected_at: float | None  # onset: when the fault was really present
     detected_at: float | None
     bound: float
+    expected: str  # the reactions that count, e.g. "state HOLD"
     reaction: str
     final_state: str
     unsafe_commands: int

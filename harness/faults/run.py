@@ -73,7 +73,8 @@ class FaultSession:
         return FaultRow(
             fault=fault.name, description=fault.description, kind=fault.fault.kind, arm=fault.fault.arm,
             injected_at=self.injector.onset, detected_at=None if detection is None else detection.time,
-            bound=fault.expect.bound, reaction="not detected" if detection is None else detection.reaction,
+            bound=fault.expect.bound, expected=" or ".join(r.describe() for r in fault.expect.any_of),
+            reaction="not detected" if detection is None else detection.reaction,
             final_state=rig.controller.state(fault.fault.arm).value, unsafe_commands=len(violations),
             setpoints_checked=checked,
             violations=[f"{v.time:.3f} s PSM{v.arm} {v.rule}: {v.detail}" for v in violations[:SHOWN_VIOLATIONS]],
