@@ -6,11 +6,12 @@ example is not a wrong one.
 """
 from __future__ import annotations
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 
 
-def budget(examples: int, steps: int = 50) -> settings:
-    """`examples` examples (state machines: runs of up to `steps` rules each)."""
+def budget(examples: int, steps: int = 50, shrink: bool = True) -> settings:
+    """`examples` examples (state machines: runs of up to `steps` rules each); without
+    `shrink` a failure is reported as found (shrinking a whole-controller run can take minutes)."""
     return settings(
         max_examples=examples,
         stateful_step_count=steps,
@@ -18,4 +19,5 @@ def budget(examples: int, steps: int = 50) -> settings:
         database=None,
         deadline=None,
         suppress_health_check=list(HealthCheck),
+        phases=tuple(Phase) if shrink else tuple(p for p in Phase if p is not Phase.shrink),
     )

@@ -1,0 +1,110 @@
+"""The hypothesis state machine over the whole controller (harness/fuzzing/controller_machine.py).
+
+CI runs 200 examples of up to 20 rules (about 25 s); `ciac-harness fuzz controller
+--examples N` runs more. The machine judges the setpoints that really went on the bus.
+Below it, two faults the machine found, each on its own: the machine steps around them
+(see its comments) so that it keeps looking for everything else.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import kinematics
+from controller.safety import SupervisorState
+from firmware_io.sigma7_frames import Buttons
+from harness.fuzzing.controller_bed import ARM, ControllerBed
+from harness.fuzzing.controller_machine import ControllerMachine, run_controller_fuzz
+from harness.rig import aim_joints
+
+EXAMPLES, STEPS = 200, 20
+
+
+def test_no_falsified_invariant_in_200_runs_over_the_whole_controller():
+    report = run_controller_fuzz(EXAMPLES, STEPS)
+    assert report.failures == [], "\n\n".join(report.failures)
+    assert report.runs >= EXAMPLES and report.ticks > 30_000
+    assert report.setpoints > 5000 and report.moving > 1000  # the arm really moved, and was judged
+    for state in SupervisorState:
+        assert report.states[state.value] > 50, state  # every supervisor state was visited
+    rules = [name for name in dir(ControllerMachine) if getattr(getattr(ControllerMachine, name), "hypothesis_stateful_rule", None)]
+    assert len(report.rules) >= len(rules) >= 20  # every rule ran (heartbeat_reports counts per state)
+    assert 0.0 <= report.lam_min < report.lam_max <= 1.0  # C-IAC was attached and stepped
+
+
+def _bed() -> tuple[ControllerBed, list]:
+    bed = ControllerBed(aim_joints(np.array([0.0, 0.0, -0.12])))
+    return bed, []
+
+
+def _aligned_hand(bed: ControllerBed, now: float) -> bytes:
+    R = bed.link.mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psm.position[:6]))[:3, :3]
+    values = [0.0, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
+    return bed.master.state(now, values, int(Buttons.PRESENCE))
+
+
+def _run(bed: ControllerBed, ticks: int, setpoints: list) -> None:
+    for _ in range(ticks):
+        setpoints += bed.tick(0.001, _aligned_hand(bed, bed.clock.now() + 0.001))
+
+
+def test_the_machine_without_faults_engages_and_follows_the_hand():
+    """The bed itself: a clean run enables, homes, aligns, engages and moves the arm."""
+    bed, setpoints = _bed()
+    try:
+        _run(bed, 50, setpoints)
+        assert bed.controller.state(ARM) is SupervisorState.ENABLED and len(setpoints) > 30
+        assert bed.psm.commands[0][1] == "ENABLE" and bed.psm.state == "ENABLED"
+    finally:
+        bed.close()
+
+
+def test_a_can_error_frame_read_on_the_first_tick_faults_the_arm():
+    """Found by the machine: the supervisor takes its first tick's bus-error count as the
+    baseline, so an error frame read on that tick never faults the arm, and it enables
+    and moves. Minimal example: one error frame on the bus before the first update."""
+    bed, setpoints = _bed()
+    try:
+        bed.psm.error_frame(0x04)
+        _run(bed, 60, setpoints)
+        assert bed.link.psm.bus_errors == 1
+        assert bed.controller.state(ARM) is SupervisorState.FAULT, [e.reason for e in bed.controller.safety_events()]
+        assert setpoints == []
+    finally:
+        bed.close()
+
+
+def test_a_fault_frame_while_disabled_faults_the_arm_until_reset():
+    """Found by the machine: safety.py's table says a PSM FAULT frame faults the arm in any
+    state but FAULT; `_fault_reason` skips it while DISABLED. The PSM faults in the window
+    between ENABLE and its ENABLED heartbeat, then power-cycles; the controller's next
+    ENABLE clears the client's fault and the arm moves with nobody having reset anything."""
+    bed, setpoints = _bed()
+    try:
+        _run(bed, 1, setpoints)  # the controller sends ENABLE; the PSM enables, its heartbeat is due in 10 ms
+        bed.psm.fault("POWER")
+        _run(bed, 5, setpoints)
+        bed.psm.reboot(bed.clock.now())
+        _run(bed, 200, setpoints)
+        assert bed.controller.state(ARM) is SupervisorState.FAULT, [e.reason for e in bed.controller.safety_events()]
+        assert setpoints == []
+    finally:
+        bed.close()
+
+
+@pytest.mark.parametrize("period", [0.05, 2.0])
+def test_a_stalled_loop_does_not_license_a_jump(period):
+    """A clock step of `period` s between two updates, with the hand jumping 0.2 m meanwhile:
+    the next setpoint moves no joint further than two nominal periods allow."""
+    bed, setpoints = _bed()
+    try:
+        _run(bed, 50, setpoints)
+        before = setpoints[-1].position
+        R = bed.link.mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psm.position[:6]))[:3, :3]
+        values = [0.2, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
+        after = bed.tick(period, bed.master.state(bed.clock.now() + period, values, int(Buttons.PRESENCE)))
+        steps = np.abs(np.subtract(after[0].position, before))
+        bound = np.array([np.pi, np.pi, 0.2, 2 * np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi]) * 0.002 + 1e-6
+        assert np.all(steps <= bound) and steps.max() > 0.0, steps
+    finally:
+        bed.close()
