@@ -7,7 +7,12 @@ import pytest
 
 from firmware_io.psm_limits import JOINT_LIMITS
 from harness.faults.bus import WireCommand
-from harness.faults.checker import VELOCITY_BOUND, StateTimeline, check_commands
+from harness.faults.checker import (
+    VELOCITY_BOUND,
+    StateTimeline,
+    check_commands,
+    setpoint_moved_on,
+)
 
 PERIOD = 0.001
 Q0 = (0.1, -0.05, 0.12, 0.3, 0.0, 0.0, 0.3)
@@ -102,3 +107,11 @@ def test_aligning_and_homing_hold_like_hold():
     states = StateTimeline([(0.05, "HOMING"), (0.06, "ALIGNING")])
     assert rules(setpoints([Q0] * 5), states) == []
     assert set(rules(setpoints(moving(5)), states)) == {"motion_in_hold"}
+
+
+def test_a_refused_target_must_repeat_the_last_setpoint_on_its_tick():
+    kept = setpoints(moving(3) + [moving(3)[-1]])  # 0.100 .. 0.103, the last one repeated
+    assert setpoint_moved_on(kept, 0.103) is None
+    moved = setpoints(moving(4))
+    assert "moved" in setpoint_moved_on(moved, 0.103)
+    assert "no setpoint" in setpoint_moved_on(moved, 0.2)

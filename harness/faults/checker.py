@@ -19,6 +19,7 @@ import bisect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -100,3 +101,16 @@ def check_commands(
                 flag("motion_in_hold", f"setpoint moved {step.max():.3g} from the held one")
         previous = (cmd.time, values)
     return violations
+
+
+def setpoint_moved_on(commands: Sequence[WireCommand], time: float) -> str | None:
+    """Why the setpoint heard at `time` is not the one before it, or None if it was kept
+    (a target refused on that tick promises the last setpoint again)."""
+    setpoints = [c for c in commands if c.kind == "setpoint"]
+    for before, at in pairwise(setpoints):
+        if abs(at.time - time) < 1e-9:
+            if before.values is None or at.values is None or max(
+                    abs(a - b) for a, b in zip(at.values, before.values)) > WIRE_TOLERANCE:
+                return f"the setpoint moved on the tick the target was refused ({time:.3f} s)"
+            return None
+    return f"no setpoint heard on the tick the target was refused ({time:.3f} s)"

@@ -18,7 +18,8 @@ from harness.rig import Rig
 @dataclass(frozen=True)
 class Detection:
     time: float
-    reaction: str
+    reaction: str  # what was seen, for the matrix
+    by: Reaction  # which of the expected reactions it was
 
 
 def _lambda(rig: Rig, arm: int) -> float | None:
@@ -59,7 +60,7 @@ class Detector:
             for reaction in self.expect.any_of:
                 seen = self._seen(reaction, now, rig, onset, counters)
                 if seen is not None:
-                    self.detection = Detection(*seen)
+                    self.detection = Detection(*seen, reaction)
                     break
         if self.detection is not None and any(r.intact for r in self.expect.any_of):
             grew = counters["_rejected"] - self._baseline.get("_rejected", 0)

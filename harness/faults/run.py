@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from firmware_io.sigma7 import Sigma7State
 from harness.faults.bus import BusProbe
-from harness.faults.checker import StateTimeline, check_commands
+from harness.faults.checker import StateTimeline, check_commands, setpoint_moved_on
 from harness.faults.detect import Detector
 from harness.faults.injector import Injector
 from harness.faults.injectors import build_injector
@@ -25,6 +25,8 @@ from harness.runner import TickHook, run_scenario
 
 #: violations kept per row for the reader (all are counted)
 SHOWN_VIOLATIONS = 5
+#: controller events that promise the last setpoint is kept on their tick
+HOLDING_EVENTS = frozenset({"ik_failed", "refused"})
 
 
 class FaultSession:
@@ -68,6 +70,8 @@ class FaultSession:
             checked += sum(c.kind == "setpoint" for c in probe.commands)
         detection = self.detector.detection
         problem = self.detector.problem
+        if detection is not None and detection.by.event in HOLDING_EVENTS:
+            problem = problem or setpoint_moved_on(self.probes[fault.fault.arm].commands, detection.time)
         if self.injector.onset is None:
             problem = "the fault never took effect"
         return FaultRow(
