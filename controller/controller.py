@@ -8,8 +8,9 @@ and never imports the harness: the same object runs lock-step in CI and in the l
 
 Besides the supervisor's transitions (`safety_events()`), the controller reports what it
 refused or changed as `ControllerEvent`s in `events` (arm 0: the whole controller). The
-first event of an episode is kept, repeats of its kind until the arm's next clean servo
-are counted in `repeats`; the budget and camera kinds are reported on each switch.
+first event of an episode of a kind is kept; its repeats, until a servo of that arm
+without it, are counted in `repeats`. The budget, camera and overrun kinds are
+reported once per switch or episode.
 
 | kind         | detected when                                   | reaction                          |
 |--------------|-------------------------------------------------|-----------------------------------|
@@ -112,6 +113,10 @@ class Controller:
         recogniser: OnlineSurgemeClassifier | None = None,
         nominal_period: float = 0.001,
     ) -> None:
+        for link in links:
+            if link.limiter.nominal_period != nominal_period:
+                raise ValueError(f"PSM{link.arm}'s rate limiter assumes a {link.limiter.nominal_period} s period, "
+                                 f"the controller {nominal_period} s")
         self.links = {link.arm: link for link in links}
         self.assistance = assistance or {}
         self.camera = camera

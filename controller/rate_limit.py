@@ -7,18 +7,18 @@ step per tick is clipped to `JOINT_VELOCITY_LIMITS * dt`, with dt = min(period,
 `max_dt_factor` * nominal): after a loop overrun the bound grows with the time that
 passed, but never beyond two nominal periods, so a stalled loop cannot license a jump.
 
-The bounds are those of the dVRK PSM's joint trajectories (sawIntuitiveResearchKit):
-180 deg/s outer yaw and pitch, 0.2 m/s insertion, 360 deg/s roll, wrist and jaw.
-At 1 kHz: 3.1 mrad, 0.2 mm and 6.3 mrad per tick.
+The bounds are the dVRK PSM's joint-trajectory maxima (sawIntuitiveResearchKit): 180
+deg/s outer yaw and pitch, 0.2 m/s insertion, 3 x 360 deg/s roll, wrist and jaw. At
+1 kHz: 3.1 mrad, 0.2 mm and 18.8 mrad per tick.
 """
 from __future__ import annotations
 
 import math
 
 #: rad/s (m/s for insertion) per joint: yaw, pitch, insertion, roll, wrist pitch, wrist yaw
-JOINT_VELOCITY_LIMITS: tuple[float, ...] = (math.pi, math.pi, 0.2, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+JOINT_VELOCITY_LIMITS: tuple[float, ...] = (math.pi, math.pi, 0.2, 6 * math.pi, 6 * math.pi, 6 * math.pi)
 #: rad/s of the jaw
-JAW_VELOCITY_LIMIT = 2 * math.pi
+JAW_VELOCITY_LIMIT = 6 * math.pi
 
 
 class RateLimiter:
