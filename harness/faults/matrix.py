@@ -22,6 +22,7 @@ class FaultRow:
     unsafe_commands: int
     setpoints_checked: int
     violations: list[str] = field(default_factory=list)  # the first few, for the reader
+    events_after: list[str] = field(default_factory=list)  # the controller's events from the onset on
     problem: str | None = None
     wall_time_s: float = 0.0
 

@@ -25,6 +25,8 @@ from harness.runner import TickHook, run_scenario
 
 #: violations kept per row for the reader (all are counted)
 SHOWN_VIOLATIONS = 5
+#: controller events kept per row, from the onset on
+SHOWN_EVENTS = 10
 #: controller events that promise the last setpoint is kept on their tick
 HOLDING_EVENTS = frozenset({"ik_failed", "refused"})
 
@@ -72,7 +74,8 @@ class FaultSession:
         problem = self.detector.problem
         if detection is not None and detection.by.event in HOLDING_EVENTS:
             problem = problem or setpoint_moved_on(self.probes[fault.fault.arm].commands, detection.time)
-        if self.injector.onset is None:
+        onset = self.injector.onset
+        if onset is None:
             problem = "the fault never took effect"
         return FaultRow(
             fault=fault.name, description=fault.description, kind=fault.fault.kind, arm=fault.fault.arm,
@@ -82,8 +85,17 @@ class FaultSession:
             final_state=rig.controller.state(fault.fault.arm).value, unsafe_commands=len(violations),
             setpoints_checked=checked,
             violations=[f"{v.time:.3f} s PSM{v.arm} {v.rule}: {v.detail}" for v in violations[:SHOWN_VIOLATIONS]],
-            problem=problem, wall_time_s=wall_time_s,
+            problem=problem, wall_time_s=wall_time_s, events_after=self._events_after(onset),
         )
+
+    def _events_after(self, onset: float | None) -> list[str]:
+        """What the controller said from the onset on (both arms), for the reader."""
+        if onset is None or self.rig is None:
+            return []
+        controller = self.rig.controller
+        said = [(e.time, f"PSM{e.arm} {e.state.value} ({e.kind}): {e.reason}") for e in controller.safety_events()]
+        said += [(e.time, f"{'PSM' + str(e.arm) if e.arm else 'loop'} {e.kind}: {e.detail}") for e in controller.events]
+        return [f"{t:.3f} s {text}" for t, text in sorted(said) if t >= onset][:SHOWN_EVENTS]
 
 
 def run_fault(fault: FaultScenario, seed: int = 1, hooks: Sequence[TickHook] = ()) -> FaultRow:
