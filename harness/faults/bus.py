@@ -5,8 +5,8 @@ the in-process lock-step bus or python-can's virtual one), beside the
 controller and the PSM emulator, as a bus analyser is on the lab's CAN bus. Every
 SETPOINT and COMMAND frame the controller sent is decoded with the arm's own codec
 (psm.dbc) and stamped with the simulated time of the tick it was heard in, which is
-what the unsafe-command checker reads. It also sends the frames a sick bus carries:
-error frames, and FAULT frames as the PSM firmware sends them.
+what the unsafe-command checker reads. It also sends what a sick bus carries: error frames, and
+commands from another node (an e-stop, which the PSM firmware answers with its FAULT frame).
 """
 from __future__ import annotations
 
@@ -63,8 +63,9 @@ class BusProbe:
     def send_error_frame(self) -> None:
         self.bus.send(can.Message(is_error_frame=True, is_fd=True, arbitration_id=0, data=b""))
 
-    def send_fault(self, code: str, joint: int | None = None, value: float | None = None) -> None:
-        self.bus.send(self.codec.fault(code, joint, value))
+    def send_command(self, command: str, sequence: int = 1) -> None:
+        """A COMMAND frame (ENABLE, DISABLE, ESTOP) from this node, e.g. the arm's e-stop."""
+        self.bus.send(self.codec.command(sequence, command))
 
     def close(self) -> None:
         self.bus.shutdown()

@@ -59,19 +59,19 @@ class PsmReboot(Injector):
 
 class BusFrames(Injector):
     """Frames the probe node puts on the arm's bus: `error_frames` error frames (one a
-    tick) and/or a FAULT frame (`fault_code`) as the PSM firmware sends it; with
-    `then_silent` the PSM node transmits nothing after its error frames (bus-off)."""
+    tick) and/or a `command` (ESTOP: the firmware faults and sends its own FAULT frame);
+    with `then_silent` the PSM node transmits nothing after its error frames (bus-off)."""
 
     def __init__(self, spec: FaultInjection) -> None:
         super().__init__(spec)
         self._left = int(spec.params.get("error_frames", 0))
-        self._code = spec.params.get("fault_code")
+        self._command = spec.params.get("command")
         self._then_silent = bool(spec.params.get("then_silent", False))
 
     def start(self, now: float, rig: Rig) -> None:
         self._onset = now
-        if self._code is not None:
-            self.probes[self.arm].send_fault(self._code)
+        if self._command is not None:
+            self.probes[self.arm].send_command(self._command)
 
     def before_tick(self, now: float, rig: Rig, hands: dict[int, Sigma7State]) -> None:
         super().before_tick(now, rig, hands)

@@ -1,13 +1,14 @@
-# A FAULT frame (code WATCHDOG) on PSM1's bus, as its firmware sends it.
+# PSM1's e-stop is pressed (an ESTOP command on its bus): its firmware enters FAULT and
+# sends its FAULT frame (code ESTOP), which the controller must act on.
 name: psm-fault-frame
-description: PSM fault frame -> FAULT, no motion frame after it
+description: PSM fault frame (the firmware's, after an e-stop) -> FAULT, no motion frame after it
 base: target-reaching
 duration: 0.8
 fault:
   kind: bus_frames
   at: 0.5
-  params: {fault_code: WATCHDOG}
+  params: {command: ESTOP}
 expect:
   any_of: [{state: FAULT}]
   bound: 0.001
-  why: read and acted on in the tick it reaches the bus
+  why: the firmware faults in its cycle of that tick and the controller reads the FAULT frame in the same tick
