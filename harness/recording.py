@@ -3,20 +3,35 @@
 Kinematics are down-sampled to the scenario's record rate (a 15-minute run at 50 Hz
 stays far under 100 MB); events are kept whole. Every command the controller sends is
 also folded into a SHA-256 digest at the full 1 kHz, so two runs can be compared for
-bit-identical commands without recording each one. Chunks are flushed as they fill,
-so a killed run still leaves a file that reads back to its last chunk.
+bit-identical commands without recording each one.
+
+Nothing recorded is lost to a crash beyond the chunk still open: the file is written
+unbuffered, so every chunk the writer finishes (when it fills, every `flush_interval`
+of recording time, or on `flush()`) is in the operating system at once and survives a
+SIGKILL of the run. `read_recording` reads such a file back: it walks the records,
+stops at the first one the file does not hold whole, and decodes the complete prefix
+with mcap's non-seeking reader, so a truncated tail costs only the open chunk.
 """
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import os
+import struct
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
+from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
+from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
 
 _JSON_OBJECT = json.dumps({"type": "object"}).encode()
+_MAGIC = b"\x89MCAP0\r\n"  # opens and closes every MCAP file
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length of the record's content
 
 
 def _jsonable(value: Any) -> Any:
@@ -31,19 +46,57 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-class Recorder:
-    """Writes one MCAP file; `message(topic, time, payload)` registers topics on first use."""
+class _DirectFile:
+    """A file whose every write reaches the OS at once (a kill cannot take it back).
 
-    def __init__(self, path: Path, chunk_size: int = 256 * 1024) -> None:
+    mcap's writer wraps a raw file in its own buffer, so it is given this instead: it
+    holds only what the writer has not finished (the open chunk) in memory.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._position = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self._fd, view):]
+        self._position += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._position
+
+    def flush(self) -> None:
+        """Nothing to do: nothing is buffered here."""
+
+    def close(self) -> None:
+        os.fsync(self._fd)
+        os.close(self._fd)
+
+
+class Recorder:
+    """Writes one MCAP file; `message(topic, time, payload)` registers topics on first use.
+
+    `flush_interval` (s of recording time, None: only when a chunk fills) bounds what a
+    crash can lose: the open chunk is finished once its first message is that old.
+    """
+
+    def __init__(self, path: Path, chunk_size: int = 256 * 1024, flush_interval: float | None = 1.0) -> None:
+        if flush_interval is not None and not flush_interval > 0:
+            raise ValueError(f"flush_interval must be a positive number of seconds or None, got {flush_interval!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file: BinaryIO = self.path.open("wb")
+        self._file = _DirectFile(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._flush_interval = flush_interval
+        self._chunk_opened: float | None = None  # time of the first message of the open chunk
         self._writer.start(profile="", library="ciac-harness")
         self._channels: dict[str, int] = {}
         self._schema = self._writer.register_schema(name="ciac.Json", encoding="jsonschema", data=_JSON_OBJECT)
         self._digest = hashlib.sha256()
         self.messages = 0
+        self.durable = 0  # messages in finished chunks: what a kill of the process cannot take
         self.commands = 0
 
     def message(self, topic: str, time: float, payload: dict[str, Any]) -> None:
@@ -53,8 +106,21 @@ class Recorder:
             self._channels[topic] = channel
         ns = round(time * 1e9)
         data = json.dumps(_jsonable(payload), separators=(",", ":")).encode()
+        written = self._file.tell()
         self._writer.add_message(channel_id=channel, log_time=ns, publish_time=ns, data=data)
         self.messages += 1
+        if self._file.tell() != written:  # the chunk filled and was written out
+            self.durable, self._chunk_opened = self.messages, None
+        elif self._flush_interval is not None:
+            if self._chunk_opened is None:
+                self._chunk_opened = time
+            elif time - self._chunk_opened >= self._flush_interval:
+                self.flush()
+
+    def flush(self) -> None:
+        """Finish the open chunk and hand it to the OS: everything so far survives a kill."""
+        self._writer.flush()
+        self.durable, self._chunk_opened = self.messages, None
 
     def command(self, arm: int, q: np.ndarray, jaw: float) -> None:
         """Fold one joint command into the run's command digest (every tick, full rate)."""
@@ -72,12 +138,50 @@ class Recorder:
         self._file.close()
 
 
+@dataclass
+class Readback:
+    """A recording read back: its messages (topic, time in s, payload) in time order, and
+    whether the file was closed properly (`complete`) or ends in a truncated tail."""
+
+    messages: list[tuple[str, float, dict[str, Any]]]
+    complete: bool
+    bytes_read: int  # the whole records decoded
+    bytes_total: int
+
+
+def _whole_records(data: bytes) -> tuple[int, bool]:
+    """(end of the last record `data` holds whole, whether the file ends with its footer)."""
+    if not data.startswith(_MAGIC):
+        return 0, False
+    pos = len(_MAGIC)
+    while pos + _RECORD_HEAD.size <= len(data):
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        end = pos + _RECORD_HEAD.size + length
+        if end > len(data):
+            break
+        pos = end
+        if opcode == Opcode.FOOTER:
+            closed = data[pos:pos + len(_MAGIC)] == _MAGIC
+            return pos + len(_MAGIC) if closed else pos, closed
+    return pos, False
+
+
+def read_recording(path: Path) -> Readback:
+    """Every message a recording holds, also one whose writer was killed (see the module doc)."""
+    data = Path(path).read_bytes()
+    end, complete = _whole_records(data)
+    messages = []
+    if end:
+        try:
+            for _schema, channel, message in NonSeekingReader(io.BytesIO(data[:end])).iter_messages(log_time_order=False):
+                messages.append((channel.topic, message.log_time / 1e9, json.loads(message.data)))
+        except EndOfFile:
+            if complete:  # a closed file must read to its footer
+                raise
+    messages.sort(key=lambda m: m[1])  # stable: equal times keep the order they were written in
+    return Readback(messages, complete, end, len(data))
+
+
 def read_messages(path: Path) -> list[tuple[str, float, dict[str, Any]]]:
     """Every message of a recording as (topic, time in s, payload): for tests and reports."""
-    from mcap.reader import make_reader
-
-    out = []
-    with Path(path).open("rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages():
-            out.append((channel.topic, message.log_time / 1e9, json.loads(message.data)))
-    return out
+    return read_recording(path).messages

@@ -5,7 +5,6 @@ Files are written to a temporary name and renamed, so a report is whole or absen
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import matplotlib
@@ -14,18 +13,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from harness.atomic import atomic_path, write_atomic  # noqa: E402,F401 (write_atomic: re-exported for the commands)
 from harness.recording import read_messages  # noqa: E402
 from harness.runner import RunResult  # noqa: E402
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to `path` through a temporary file and a rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def _fmt(value: float | None, digits: int = 2) -> str:
@@ -69,10 +59,9 @@ def _plot(recording: Path, result: RunResult, path: Path) -> None:
     height.set(xlabel="time (s)", ylabel="world z (mm)", title="Tool tip height")
     top.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def write_report(result: RunResult, out_dir: Path) -> Path:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.recognition.features import KINEMATIC_COLUMNS
+from harness.atomic import write_atomic
 from harness.datasets import DatasetError, Recording, parse_floats, rows
 from harness.datasets.jigsaws import parse_name
 from harness.datasets.labels import check_strategy, label_token, parse_label
@@ -30,12 +31,13 @@ UNKNOWN_USER = "unknown"
 
 
 def write_stitches(path: str | os.PathLike[str], recording: Recording) -> None:
-    """Write one recording (consecutive 20 Hz steps) in the STITCHES layout."""
+    """Write one recording (consecutive 20 Hz steps) in the STITCHES layout, atomically
+    (a reader or a crash never sees half a recording)."""
     if len(recording) > 1 and (np.diff(recording.steps) != 1).any():
         raise ValueError(f"{recording.name}: steps are not consecutive; the STITCHES layout has no time column")
     lines = [" ".join([*map(repr, row.tolist()), label_token(label)]) + "\n"
              for row, label in zip(recording.kinematics, recording.labels)]
-    Path(path).write_text("".join(lines), encoding="ascii")
+    write_atomic(path, "".join(lines).encode("ascii"))
 
 
 def read_stitches(path: str | os.PathLike[str], strategy: int = 2) -> Recording:
