@@ -15,7 +15,7 @@ import numpy as np
 
 from controller.link_budget import LinkBudget
 from controller.rate_limit import RateLimiter
-from controller.safety import ArmHealth, ArmSupervisor
+from controller.safety import ORDERING_REJECTS, ArmHealth, ArmSupervisor
 from controller.teleop import TeleopMapping
 from controller.tracking import TrackingMonitor
 from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
@@ -61,7 +61,8 @@ class ArmLink:
 def integrity_rejects(master) -> int:
     """The master decoder's rejects that mean a broken stream (not the ordering ones)."""
     c = master.decoder.rejected
-    return c.total() - c["duplicate_sequence"] - c["old_sequence"] - c["stale_timestamp"]
+    duplicate, old, stale = ORDERING_REJECTS
+    return c.total() - c[duplicate] - c[old] - c[stale]
 
 
 def sample_ok(state) -> bool:

@@ -12,24 +12,7 @@ first event of an episode of a kind is kept; its repeats, until a servo of that 
 without it, are counted in `repeats`. The budget, camera and overrun kinds are
 reported once per switch or episode.
 
-| kind         | detected when                                   | reaction                          |
-|--------------|-------------------------------------------------|-----------------------------------|
-| refused      | a master sample non-finite or non-orthonormal   | hold the last setpoint (a bad     |
-|              | (same tick), a target rotation non-orthonormal, | sample also puts the arm in HOLD: |
-|              | a non-finite jaw or a command the client        | `master_invalid`)                 |
-|              | refuses; same tick                              |                                   |
-| ik_failed    | the target is outside the workspace (nearer the | keep the last setpoint            |
-|              | RCM than 45 mm, unreachable, beyond a joint     |                                   |
-|              | limit) or the IK fails; same tick               |                                   |
-| clamped      | gripper angle beyond the jaw limits; same tick  | jaw clamped into its limits       |
-| rate_limited | a joint step beyond JOINT_VELOCITY_LIMITS * dt  | step clipped to the bound         |
-|              | (controller.rate_limit); same tick              |                                   |
-| link_budget  | master delay > 100 ms or jitter > 20 ms, on the | autonomy off (lambda 0): the      |
-|              | sample that shows it (controller.link_budget)   | operator's target only            |
-| link_ok      | within budget for 0.5 s                         | autonomy back                     |
-| camera_stale | no new frame for 100 ms or 3 frozen/stale frames| autonomy off on every arm         |
-| camera_ok    | live frames for 0.1 s                           | autonomy back                     |
-| overrun      | a tick later than 2 x nominal (loop_timing)     | error event; steps still bounded  |
+The kinds, when each is detected and what follows, are tabled in `controller.safety`.
 
 Joint commands: every setpoint is within the joint limits and within
 JOINT_VELOCITY_LIMITS * min(period, 2 * nominal) of the previous one, per joint.

@@ -9,7 +9,8 @@ States and transitions (checked in this order every tick; the first that applies
 | from                      | condition (kind of the event)                                  | to       |
 |---------------------------|----------------------------------------------------------------|----------|
 | FAULT                     | nothing: only `reset()` leaves it (`reset`)                     | DISABLED |
-| any but FAULT             | FAULT frame or fault code from the PSM (`psm_fault`)            | FAULT    |
+| HOMING..HOLD              | FAULT frame or fault code from the PSM (`psm_fault`; a code     | FAULT    |
+|                           | left from before a reset is cleared by the next ENABLE)         |          |
 | any but FAULT             | new CAN error frame(s) on the bus (`bus_error`)                 | FAULT    |
 | any but FAULT             | sends refused on `send_error_ticks` ticks in a row (`bus_off`)  | FAULT    |
 | HOMING..HOLD              | heartbeat older than `heartbeat_timeout` (`heartbeat_lost`)     | FAULT    |
@@ -46,10 +47,31 @@ valid sample arrived; an invalid sample -> HOLD on the tick it is read; decoder 
 the decoder: a jittery link reorders frames without being broken); heartbeat -> FAULT
 `heartbeat_timeout` (100 ms) after the last heartbeat; fault frame, BOOT or error frame
 -> FAULT on the tick it is read (<= 1 ms after it reaches the bus); bus-off ->
-FAULT after `send_error_ticks` (3) ticks. The controller's own events (ControllerEvent
-kinds: refused, ik_failed, clamped, rate_limited, link_budget, link_ok, camera_stale,
-camera_ok, overrun) are listed with their bounds in `controller.controller`.
-Every transition is kept in `events` with its time, state, reason and kind.
+FAULT after `send_error_ticks` (3) ticks; tracking error -> FAULT `persistence` (5 ms)
+after it first exceeds the tolerance, plus one joint-state period. Every transition is
+kept in `events` (SafetyEvent: time, arm, state, reason, kind).
+
+The controller's own events (`Controller.events`, ControllerEvent: time, arm, kind,
+detail; arm 0 is the whole controller) do not change the state by themselves:
+
+| kind         | detected when                                   | reaction                          |
+|--------------|-------------------------------------------------|-----------------------------------|
+| refused      | a master sample non-finite or non-orthonormal   | hold the last setpoint (a bad     |
+|              | (same tick), a target rotation non-orthonormal, | sample also puts the arm in HOLD: |
+|              | a non-finite jaw or a command the client        | `master_invalid`)                 |
+|              | refuses; same tick                              |                                   |
+| ik_failed    | the target is outside the workspace (nearer the | keep the last setpoint            |
+|              | RCM than 45 mm, unreachable, beyond a joint     |                                   |
+|              | limit) or the IK fails; same tick               |                                   |
+| clamped      | gripper angle beyond the jaw limits; same tick  | jaw clamped into its limits       |
+| rate_limited | a joint step beyond JOINT_VELOCITY_LIMITS * dt  | step clipped to the bound         |
+|              | (controller.rate_limit); same tick              |                                   |
+| link_budget  | master delay > 100 ms or jitter > 20 ms, on the | autonomy off (lambda 0): the      |
+|              | sample that shows it (controller.link_budget)   | operator's target only            |
+| link_ok      | within budget for 0.5 s                         | autonomy back                     |
+| camera_stale | no new frame for 100 ms or 3 frozen/stale frames| autonomy off on every arm         |
+| camera_ok    | live frames for 0.1 s                           | autonomy back                     |
+| overrun      | a tick later than 2 x nominal (loop_timing)     | error event; steps still bounded  |
 """
 from __future__ import annotations
 
@@ -72,11 +94,9 @@ class SupervisorState(enum.Enum):
 
 #: states in which the arm is powered and supervised (heartbeat, feedback, PSM state)
 POWERED = frozenset({SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED, SupervisorState.HOLD})
-#: states in which the controller may send a joint setpoint (ENABLED moves; the others repeat)
-SENDS_SETPOINTS = POWERED
-#: decoder reject reasons that mean a broken stream (ordering rejects are only refused)
-INTEGRITY_REJECTS = ("bad_magic", "bad_version", "bad_type", "bad_length", "bad_crc", "bad_tag",
-                     "non_finite", "bad_buttons", "bad_rotation", "bad_hello")
+#: decoder reject reasons that are only refusals (a jittery link reorders frames without
+#: being broken); every other reason counts towards the HOLD budget
+ORDERING_REJECTS = ("duplicate_sequence", "old_sequence", "stale_timestamp")
 
 
 @dataclass(frozen=True)
