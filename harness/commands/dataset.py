@@ -30,6 +30,7 @@ from harness.datasets import DatasetError, Recording
 from harness.datasets.labels import parse_label
 from harness.datasets.stitches import read_stitches, write_stitches
 from harness.report import write_atomic
+from harness.scenarios import load_scenario
 from harness.study.jobs import run_jobs
 from harness.training.data import load_dataset
 
@@ -76,7 +77,6 @@ def to_recording(operator: str, seed: int, kinematics: Any, labels: Any) -> Reco
 
 def record(job: tuple[str, str, int, int | None]) -> dict[str, Any]:
     """One traditional-teleoperation suture: its 20 Hz kinematics and labels and its figures."""
-    from harness.scenarios import load_scenario
     from harness.suture.runner import run_suture
 
     scenario, operator, seed, throws = job
@@ -128,6 +128,11 @@ def main(args: argparse.Namespace) -> int:
         print(f"error: --recordings must be at least 1, got {args.recordings}", file=sys.stderr)
         return 2
     jobs = [(args.scenario, args.operator, args.seed + i, args.throws) for i in range(args.recordings)]
+    try:
+        load_scenario(args.scenario)  # a clear error now rather than in every worker
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
     def done(job: tuple, run: dict[str, Any]) -> None:
         print(f"{run['name']}: {'completed' if run['completed'] else 'NOT completed'}, "

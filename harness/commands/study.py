@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from harness.report import write_atomic
+from harness.scenarios import load_scenario
 from harness.study.jobs import run_jobs
 from harness.study.reaching import reaching_jobs, run_reaching
 from harness.study.report import write_reaching_report, write_suture_report
@@ -97,9 +98,10 @@ def _progress(job: SutureJob, run: dict) -> None:
 def main_suture(args: argparse.Namespace) -> int:
     counts = _counts(args)
     try:
+        load_scenario(args.scenario)  # clear errors now rather than in every worker
         if args.model is not None:
             from controller.recognition.model import load_model
-            load_model(args.model)  # a clear error now rather than in every worker
+            load_model(args.model)
         people = roster(counts["novices"], counts["intermediates"], counts["experts"], args.first_seed)
         if args.throws is not None and args.throws < 1:
             raise ValueError(f"--throws must be at least 1, got {args.throws}")
