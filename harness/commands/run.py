@@ -1,4 +1,9 @@
-"""`ciac-harness run SCENARIO`: one lock-step run with a result table and a report folder."""
+"""`ciac-harness run SCENARIO`: one lock-step run with a result table and a report folder.
+
+Target reaching runs through `harness.runner.run_scenario`; a suture scenario
+(`task.kind: four_throw_suture`) through `harness.suture.runner.run_suture`, which also
+takes the operator's skill, a recogniser model file and the number of throws.
+"""
 from __future__ import annotations
 
 import argparse
@@ -8,26 +13,58 @@ from pathlib import Path
 from harness.report import result_table, write_atomic, write_report
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario
+from harness.suture.task import SutureTask
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run a scenario lock-step and write a report folder")
-    parser.add_argument("scenario", help="bundled scenario name (target-reaching) or a YAML path")
+    parser.add_argument("scenario", help="bundled scenario name (target-reaching, four-throw-suture) or a YAML path")
     parser.add_argument("--controller", choices=["traditional", "ciac"], default="traditional")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="report folder (default reports/<scenario>-<controller>-s<seed>)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
+    suture = parser.add_argument_group("suture scenarios")
+    suture.add_argument("--skill", choices=["novice", "intermediate", "expert"], default="expert")
+    suture.add_argument("--model", type=Path, default=None,
+                        help="recogniser model file: C-IAC follows the online classifier (default: the ground truth)")
+    suture.add_argument("--throws", type=int, default=None, help="run only the first N throws")
     parser.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = args.out or Path("reports") / f"{scenario.name}-{args.controller}-s{args.seed}"
+    if isinstance(scenario.task, SutureTask):
+        return _suture(args, scenario, out)
     out.mkdir(parents=True, exist_ok=True)
     result = run_scenario(scenario, seed=args.seed, out_dir=out, controller=args.controller)
     write_report(result, out)
     print(result_table(result))
     print(f"\n{result.sim_time_s:.1f} s simulated at {result.real_time_factor:.1f}x real time; report in {out}/")
+    if args.json:
+        write_atomic(args.json, json.dumps(result.to_json(), indent=2).encode())
+    return 0 if result.completed else 1
+
+
+def _suture(args: argparse.Namespace, scenario, out: Path) -> int:
+    from harness.suture.report import result_table as suture_table
+    from harness.suture.report import write_suture_report
+    from harness.suture.runner import run_suture
+
+    if args.model is not None and not args.model.is_file():
+        print(f"error: no model file {args.model}")
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = run_suture(scenario, seed=args.seed, controller=args.controller, skill=args.skill, out_dir=out,
+                            model=args.model, throws=args.throws)
+    except ValueError as error:
+        print(f"error: {error}")
+        return 2
+    write_suture_report(result, out)
+    print(suture_table(result))
+    print(f"\n{result.sim_time_s:.1f} s simulated in {result.wall_time_s:.1f} s wall "
+          f"({result.real_time_factor:.2f}x real time); report in {out}/")
     if args.json:
         write_atomic(args.json, json.dumps(result.to_json(), indent=2).encode())
     return 0 if result.completed else 1

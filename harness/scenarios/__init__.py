@@ -12,6 +12,7 @@ from harness.emulators.endoscope_faults import EndoscopeFaults
 from harness.emulators.latency import LinkImpairment
 from harness.operators.reaching import OperatorSkill
 from harness.scene import Scene
+from harness.suture.task import SutureTask
 
 SCENARIO_DIR = Path(__file__).parent
 
@@ -94,7 +95,7 @@ class Scenario(BaseModel):
     links: Links = Links()
     controller: ControllerSettings = ControllerSettings()
     operator: OperatorSkill = OperatorSkill()
-    task: ReachingTask
+    task: ReachingTask | SutureTask = Field(..., discriminator="kind")
     ciac: CiacSettings = CiacSettings()
     endoscope: EndoscopeSettings = EndoscopeSettings()
     record_rate: float = Field(50.0, gt=0, description="Hz at which kinematics are recorded")

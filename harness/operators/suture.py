@@ -1,0 +1,343 @@
+"""A bimanual suturing operator: four throws on a delayed 2D display, ground truth per tick.
+
+The right hand (PSM1, the CHENA) positions the needle at the entry point and pushes it
+along its arc; the left hand (PSM2) takes the emerged tip, pulls the needle out, after the
+first throws pulls thread (Other), and hands the needle back. Each gesture is a loop of
+perception and minimum-jerk submovements (see `harness.suture.hand`): what the display
+showed a display-delay ago, seen with noise that is larger in depth and for tilts out of
+the image plane, is compared with the gesture's aim; a submovement follows after the
+reaction time if it looks off, the gesture ends once it looks right for the dwell time.
+One decision at a time serves both hands (a correction of the holding hand delays the
+working one). With `pedal` the operator holds the orientation pedal in Positioning and
+Push (C-IAC's needle-plane alignment); the operator model does not otherwise know which
+controller runs. `surgeme` is the ground truth of the current tick.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.paradigms import rotation_about
+from controller.surgeme import Surgeme
+from harness.operators.min_jerk import fitts_duration
+from harness.operators.skill import SutureSkill
+from harness.suture.hand import Hand, rotation_between
+from harness.suture.world import SutureWorld
+
+OPEN, CLOSED = 0.6, 0.0  # gripper angles, rad
+PULL_DIRECTION = np.array([0.0, 0.5, math.sqrt(0.75)])  # task frame: up and across the wound
+THREAD_DIRECTION = np.array([0.2, 0.6, 0.77]) / np.linalg.norm([0.2, 0.6, 0.77])
+
+
+@dataclass(frozen=True)
+class View:
+    """What the display shows (ground truth, delivered a display-delay late)."""
+
+    time: float
+    T_world_tool: dict[int, np.ndarray]
+    jaw: dict[int, float]
+    holder: int
+    needle_tip: np.ndarray
+    needle_grasp: np.ndarray
+    emerged: bool
+    extracted: bool
+
+
+class SutureOperator:
+    """Both hands; `update(now, view)` returns the two master states (1: right, 2: left)."""
+
+    def __init__(self, skill: SutureSkill, world: SutureWorld, R_world_hand: np.ndarray, R_world_view: np.ndarray,
+                 scale: float, throws: int, seed: int, hand_rotations: dict[int, np.ndarray],
+                 pedal: bool = False) -> None:
+        self.skill, self.world, self.pedal = skill, world, pedal
+        self.R_world_view = np.asarray(R_world_view, dtype=float)
+        self._up = world.T_world_task[:3, 2].copy()
+        self.rng = np.random.default_rng(seed)
+        r = skill.reach
+        self.hands = {1: Hand(R_world_hand, scale, r.tremor_amplitude, r.tremor_frequency, 0.0, CLOSED),
+                      2: Hand(R_world_hand, scale, r.tremor_amplitude, r.tremor_frequency, 0.7, OPEN)}
+        for arm, hand in self.hands.items():  # aligned with the tool, as the dVRK needs to engage
+            hand.rotation = np.array(hand_rotations[arm], dtype=float)
+        self.n_throws = throws
+        self.plan = [(j, s) for j in range(1, throws + 1) for s in self._stages(j)]
+        self.step = 0
+        self.done = False
+        self.transitions: list[tuple[float, int, Surgeme]] = [(0.0, 1, Surgeme.POSITIONING)]
+        self._ready = {1: 0.0, 2: 0.0}
+        self._percepts: dict[str, tuple[float, np.ndarray]] = {}
+        self._next_decision = r.reaction_time
+        self._enter(0.0)
+
+    def _stages(self, j: int) -> list[str]:
+        return ["position", "push", "pull"] + (["thread"] if j <= self.world.task.thread_throws else []) + ["handoff"]
+
+    # -- bookkeeping ---------------------------------------------------------------------
+    @property
+    def throw(self) -> int:
+        return self.plan[min(self.step, len(self.plan) - 1)][0]
+
+    @property
+    def stage(self) -> str:
+        return self.plan[min(self.step, len(self.plan) - 1)][1]
+
+    @property
+    def surgeme(self) -> Surgeme:
+        return {"position": Surgeme.POSITIONING, "push": Surgeme.PUSH, "pull": Surgeme.PULL,
+                "thread": Surgeme.OTHER, "handoff": Surgeme.HAND_OFF}[self.stage]
+
+    def _enter(self, now: float) -> None:
+        s = self.skill
+        self.phase = "start"
+        self._dwell_until: float | None = None
+        self._tries = 0
+        self._hold_point: np.ndarray | None = None
+        pause = self.rng.exponential(s.hesitation_mean) if self.rng.random() < s.hesitation_probability else 0.0
+        self._next_decision = max(self._next_decision, now + pause)
+        self.hands[1].pedal = self.pedal and self.stage in ("position", "push")
+
+    def _advance(self, now: float) -> None:
+        self.step += 1
+        if self.step >= len(self.plan):
+            self.done = True
+            self.hands[1].pedal = False
+            return
+        self.transitions.append((now, self.throw, self.surgeme))
+        self._enter(now)
+
+    def update(self, now: float, view: View | None) -> dict[int, object]:
+        if not self.done and view is not None and now >= self._next_decision:
+            self._next_decision = now + 0.5 * self.skill.reach.reaction_time
+            getattr(self, f"_{self.stage}")(now, view)
+        return {arm: hand.state(now) for arm, hand in self.hands.items()}
+
+    # -- perception and planning ---------------------------------------------------------------
+    def _unit_noise(self, key: str, now: float) -> np.ndarray:
+        """A unit-variance Ornstein-Uhlenbeck vector per perceived quantity: a misjudgement on
+        the display persists for about `perception_time` (a second look mostly agrees with
+        the first), then drifts; white noise per look would make the operator chase noise."""
+        tau = self.skill.perception_time
+        last = self._percepts.get(key)
+        if last is None:
+            value = self.rng.normal(0.0, 1.0, 3)
+        else:
+            decay = math.exp(-(now - last[0]) / tau)
+            value = decay * last[1] + math.sqrt(1.0 - decay * decay) * self.rng.normal(0.0, 1.0, 3)
+        self._percepts[key] = (now, value)
+        return value
+
+    def _seen_point(self, key: str, now: float, p: np.ndarray, reference: np.ndarray,
+                    contact: bool = False) -> np.ndarray:
+        """p as the display shows it: noise across the image and, larger, in depth, growing with
+        the separation from what it is judged against; in contact the tissue shows the depth."""
+        r = self.skill.reach
+        separation = float(np.linalg.norm(reference - p))
+        lateral = r.lateral_noise + r.lateral_slope * separation
+        depth = r.contact_noise if contact else r.depth_noise + r.depth_slope * separation
+        return p + self.R_world_view @ (self._unit_noise(key, now) * np.array([lateral, lateral, depth]))
+
+    def _seen_rotation(self, now: float, R: np.ndarray) -> np.ndarray:
+        """R as judged on the display: tilts out of the image far less certain than turns in it."""
+        s = self.skill
+        sigma = np.array([s.orientation_noise_depth, s.orientation_noise_depth, s.orientation_noise_image])
+        v = self.R_world_view @ (self._unit_noise("rotation", now) * sigma)
+        angle = float(np.linalg.norm(v))
+        return R if angle == 0.0 else rotation_about(tuple(v / angle), angle) @ R
+
+    def _free(self, now: float, arm: int) -> bool:
+        return now >= self._ready[arm] and not self.hands[arm].busy(now)
+
+    def _reach(self, now: float, arm: int, error: np.ndarray, first: bool = False,
+               axis: np.ndarray | None = None, angle: float = 0.0) -> None:
+        """A submovement removing a perceived position error (and a wrist error), with motor noise."""
+        s, r = self.skill, self.skill.reach
+        distance = float(np.linalg.norm(error))
+        gain = 1.0 if first else r.correction_gain
+        wanted = gain * error + self.rng.normal(0.0, r.motor_noise * distance / math.sqrt(3.0), 3)
+        duration = fitts_duration(distance, r.target_width, r.fitts_a, r.fitts_b)
+        if angle > 0.0:
+            angle = gain * angle * (1.0 + self.rng.normal(0.0, s.rotation_motor_noise))
+            axis = axis + self.rng.normal(0.0, s.rotation_motor_noise, 3)
+            duration = max(duration, s.rotation_a + abs(angle) / s.rotation_rate)
+        self.hands[arm].move(now, duration, wanted, axis, angle)
+        self._ready[arm] = now + duration + r.reaction_time
+
+    def _looks_done(self, now: float, ok: bool) -> bool:
+        """Dwell on a result that looks right; True once the dwell has passed."""
+        if not ok:
+            self._dwell_until = None
+            return False
+        if self._dwell_until is None:
+            self._dwell_until = now + self.skill.reach.dwell
+        return now >= self._dwell_until
+
+    def _hold(self, now: float, view: View) -> None:
+        """Keep the right tool where it was when the gesture began (corrections of drift)."""
+        tip = view.T_world_tool[1][:3, 3]
+        if self._hold_point is None:
+            self._hold_point = tip.copy()
+            return
+        if self._free(now, 1):
+            error = self._hold_point - self._seen_point("tool1", now, tip, self._hold_point)
+            if np.linalg.norm(error) > self.skill.hold_tolerance:
+                self._reach(now, 1, error)
+
+    def _leak(self, now: float, displacement_world: np.ndarray) -> None:
+        """Bimanual coupling: part of a left-hand movement appears in the right hand."""
+        hand = self.hands[1]
+        hand.drift = hand.drift + self.skill.coupling * (hand.R_hand_world @ displacement_world) / hand.scale
+
+    # -- the gestures ---------------------------------------------------------------------------
+    def _position(self, now: float, view: View) -> None:
+        """Turn the needle plane to the wound (with a coarse reach), bring the tip over the entry
+        point, then touch down until the tissue shows the contact: translations only once
+        aligned, so that a wrist turn does not swing the tip."""
+        if not self._free(now, 1):
+            return
+        s = self.skill
+        throw = self.world.throws[self.throw - 1]
+        entry = self.world.to_world(throw.entry)
+        touching = self.phase == "touch"
+        aim = entry - np.array([0.0, 0.0, 0.0005]) if touching else entry + np.array([0.0, 0.0, s.hover])
+        contact = self._height(view.needle_tip) <= 0.0003
+        tip = self._seen_point("needle_tip", now, view.needle_tip, aim, contact=contact)
+        axis, angle = rotation_between(self._seen_rotation(now, view.T_world_tool[1][:3, :3]),
+                                       self.world.R_world(throw.R_insert))
+        error = aim - tip
+        if angle > (1.5 if self.phase in ("approach", "touch") else 1.0) * s.orientation_tolerance:
+            self._dwell_until = None
+            self._reach(now, 1, error if self.phase == "start" else np.zeros(3), first=self.phase == "start",
+                        axis=axis, angle=angle)
+            self.phase = "orient"
+            return
+        lateral = error - (error @ self._up) * self._up
+        reached = (contact and float(np.linalg.norm(lateral)) <= s.reach.tolerance) if touching else \
+            float(np.linalg.norm(error)) <= s.reach.tolerance
+        if self._looks_done(now, reached):
+            if touching:
+                self._advance(now)
+            else:
+                self.phase, self._dwell_until = "touch", None
+            return
+        if self._dwell_until is None:
+            self._reach(now, 1, error, first=self.phase in ("start", "orient"))
+            if not touching:
+                self.phase = "approach"
+
+    def _height(self, p_world: np.ndarray) -> float:
+        """Height of a world point above the tissue (task z)."""
+        return float(self._up @ p_world - self._up @ self.world.T_world_task[:3, 3])
+
+    def _push(self, now: float, view: View) -> None:
+        if not self._free(now, 1):
+            return
+        s = self.skill
+        if self.phase != "start":
+            if self._looks_done(now, view.emerged and self._height(view.needle_tip) > 0.001) or self._tries >= 4:
+                self._advance(now)
+                return
+            if self._dwell_until is not None:
+                return
+        T = view.T_world_tool[1]
+        grasp = self._seen_point("tool1", now, T[:3, 3], T[:3, 3])
+        R = self._seen_rotation(now, T[:3, :3])
+        centre = grasp + R @ self.world.needle.centre
+        axis = -R[:, 2] + self.rng.normal(0.0, s.push_axis_error, 3)
+        angle = self.world.push_angle if self.phase == "start" else math.radians(12.0)
+        self.hands[1].move(now, angle / s.push_rate, np.zeros(3), axis, angle, grasp - centre)
+        self._ready[1] = now + angle / s.push_rate + s.reach.reaction_time
+        self.phase = "pushing"
+        self._tries += 1
+
+    def _pull(self, now: float, view: View) -> None:
+        self._hold(now, view)
+        left, tip2 = self.hands[2], view.T_world_tool[2][:3, 3]
+        if self.phase == "start":
+            left.grip(now, OPEN, self.skill.grip_time)
+            self.phase = "reach"
+        if self.phase == "reach" and self._free(now, 2):
+            error = self._seen_point("needle_tip", now, view.needle_tip, tip2) - tip2
+            if self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
+                left.grip(now, CLOSED, self.skill.grip_time)
+                self._ready[2] = now + self.skill.grip_time + self.skill.reach.reaction_time
+                self.phase = "close"
+            elif self._dwell_until is None:
+                self._reach(now, 2, error, first=self._tries == 0)
+                self._tries += 1
+        elif self.phase == "close" and self._free(now, 2):
+            self.hands[1].grip(now, OPEN, self.skill.grip_time)
+            self._ready[2] = now + self.skill.grip_time + self.skill.reach.reaction_time
+            self.phase = "release"
+        elif self.phase == "release" and self._free(now, 2):
+            if view.holder != 2:  # missed: open, aim again
+                left.grip(now, OPEN, self.skill.grip_time)
+                self._ready[2] = now + self.skill.grip_time
+                self.phase, self._dwell_until = "reach", None
+                return
+            self._draw(now, self.world.task.pull_distance)
+            self.phase = "draw"
+        elif self.phase == "draw" and self._free(now, 2):
+            if view.extracted:
+                self._advance(now)
+            else:
+                self._draw(now, 0.01)
+
+    def _draw(self, now: float, distance: float) -> None:
+        d = self.world.T_world_task[:3, :3] @ PULL_DIRECTION * distance
+        r = self.skill.reach
+        duration = fitts_duration(distance, r.target_width, r.fitts_a, r.fitts_b)
+        self.hands[2].move(now, duration, d)
+        self._leak(now, d)
+        self._ready[2] = now + duration + r.reaction_time
+
+    def _thread(self, now: float, view: View) -> None:
+        self._hold(now, view)
+        if not self._free(now, 2):
+            return
+        r, length = self.skill.reach, self.world.task.thread_length
+        if self.phase in ("start", "out"):
+            sign = 1.0 if self.phase == "start" else -0.8
+            d = sign * length * (self.world.T_world_task[:3, :3] @ THREAD_DIRECTION)
+            duration = fitts_duration(abs(sign) * length, r.target_width, r.fitts_a, r.fitts_b)
+            self.hands[2].move(now, duration, d)
+            self._leak(now, d)
+            self._ready[2] = now + duration + r.reaction_time
+            self.phase = "out" if self.phase == "start" else "back"
+        else:
+            self._advance(now)
+
+    def _handoff(self, now: float, view: View) -> None:
+        s = self.skill
+        spot = self.world.to_world(self.world.handoff_point(self.throw))
+        if self.phase == "start":
+            self.phase = "bring"
+        if self.phase == "bring" and self._free(now, 2):
+            error = spot - self._seen_point("needle_grasp", now, view.needle_grasp, spot)
+            if np.linalg.norm(error) > 0.003:
+                self._reach(now, 2, error, first=self._tries == 0)
+                self._leak(now, error)
+                self._tries += 1
+                return
+            self.phase = "meet"
+        if self.phase == "bring" and self._tries == 0:
+            return
+        if self.phase in ("bring", "meet") and self._free(now, 1):
+            tip1 = view.T_world_tool[1][:3, 3]
+            error = self._seen_point("needle_grasp_rel", now, view.needle_grasp, tip1) - tip1
+            if self.phase == "meet" and self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
+                self.hands[1].grip(now, CLOSED, s.grip_time)
+                self._ready[1] = now + s.grip_time + s.reach.reaction_time
+                self.phase = "grasp"
+            elif self._dwell_until is None:
+                self._reach(now, 1, error)
+        elif self.phase == "grasp" and self._free(now, 1):
+            if view.holder == 1:
+                self._advance(now)
+            elif view.jaw[2] < 0.3:
+                self.hands[2].grip(now, OPEN, s.grip_time)
+                self._ready[1] = now + s.grip_time + s.reach.reaction_time
+            else:  # missed: open the CHENA and aim again
+                self.hands[1].grip(now, OPEN, s.grip_time)
+                self._ready[1] = now + s.grip_time
+                self.phase, self._dwell_until = "meet", None

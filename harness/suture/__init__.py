@@ -1,0 +1,1 @@
+"""The paper's bimanual four-throw suture in simulation: phantom, needle, operator run, metrics."""

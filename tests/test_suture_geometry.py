@@ -1,0 +1,122 @@
+"""Suture geometry without the rig: the perpendicularity metric, the insertion pose, the needle's
+passage and its transfers between the jaws (constructed poses, numbers in degrees and mm)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.scenarios import load_scenario
+from harness.suture.metrics import perpendicularity_deg, surgeme_times, throw_times
+from harness.suture.needle import Needle
+from harness.suture.world import SutureWorld, rotation_x
+from controller.paradigms import rotation_about
+from controller.surgeme import Surgeme
+
+
+@pytest.fixture(scope="module")
+def world() -> SutureWorld:
+    scenario = load_scenario("four-throw-suture")
+    return SutureWorld(scenario.task, scenario.scene)
+
+
+def _jaw_along(direction) -> np.ndarray:
+    """A rotation whose z column (the jaw axis, the needle plane's normal) is `direction`."""
+    z = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def test_perpendicularity_of_constructed_needle_poses():
+    assert perpendicularity_deg(_jaw_along([-1, 0, 0])) == pytest.approx(0.0, abs=1e-9)
+    assert perpendicularity_deg(_jaw_along([1, 0, 0])) == pytest.approx(0.0, abs=1e-9)  # the plane has no side
+    assert perpendicularity_deg(_jaw_along([0, 1, 0])) == pytest.approx(90.0, abs=1e-9)  # plane along the wound
+    assert perpendicularity_deg(_jaw_along([0, 0, 1])) == pytest.approx(90.0, abs=1e-9)  # plane flat on the skin
+    tilted = rotation_about((0.0, 0.0, 1.0), math.radians(30.0)) @ _jaw_along([-1, 0, 0])
+    assert perpendicularity_deg(tilted) == pytest.approx(30.0, abs=1e-9)
+    pitched = rotation_about((0.0, 1.0, 0.0), math.radians(12.5)) @ _jaw_along([-1, 0, 0])
+    assert perpendicularity_deg(pitched) == pytest.approx(12.5, abs=1e-9)
+    # turning the needle about the wound axis (the push itself) keeps it perpendicular
+    assert perpendicularity_deg(rotation_x(math.radians(70.0)) @ _jaw_along([-1, 0, 0])) == pytest.approx(0.0, abs=1e-9)
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def test_insertion_pose_puts_the_tip_on_the_entry_and_the_push_carries_it_to_the_exit(world):
+    needle = world.needle
+    assert 2 * needle.radius == pytest.approx(0.024)  # 1/2 circle, 24 mm chord
+    assert np.linalg.norm(needle.tip - needle.back) == pytest.approx(0.024)
+    for throw in world.throws:
+        assert perpendicularity_deg(throw.R_insert) == pytest.approx(0.0, abs=1e-9)
+        tip = throw.R_insert @ needle.tip + throw.grasp
+        assert np.allclose(tip, throw.entry, atol=1e-12)
+        R = rotation_x(world.passage_angle)
+        pushed_tip = R @ (tip - throw.centre) + throw.centre
+        assert np.allclose(pushed_tip, throw.exit, atol=1e-12)
+        assert throw.exit[1] - throw.entry[1] == pytest.approx(0.020)  # 10 mm bite either side
+
+
+def test_needle_passage_and_handoff_between_the_jaws(world):
+    throw = world.throws[0]
+    needle = Needle(world.needle, world.T_task_world, throw.entry)
+    jaws = {1: 0.0, 2: 0.6}
+    park2 = _pose(np.eye(3), world.to_world([0.0, 0.03, 0.03]))
+
+    def psm1_at(angle: float) -> np.ndarray:
+        R = rotation_x(angle)
+        return world.T_world_task @ _pose(R @ throw.R_insert, R @ (throw.grasp - throw.centre) + throw.centre)
+
+    needle.update(0.0, {1: psm1_at(-0.05), 2: park2}, jaws)
+    assert needle.holder == 1 and not needle.inserted
+    needle.update(0.1, {1: psm1_at(0.05), 2: park2}, jaws)
+    assert needle.inserted and np.linalg.norm(needle.entry_point - throw.entry) < 0.002
+    needle.update(0.2, {1: psm1_at(world.push_angle), 2: park2}, jaws)
+    assert needle.emerged and abs(needle.exit_point[0] - throw.exit[0]) < 1e-6
+    tip = needle.tip_world()
+    # PSM2 closes on the tip 2 mm away: grasped, but PSM1's CHENA still holds it
+    at_tip = _pose(np.eye(3), tip + np.array([0.0, 0.002, 0.0]))
+    needle.update(0.3, {1: psm1_at(world.push_angle), 2: at_tip}, {1: 0.0, 2: 0.0})
+    assert needle.holder == 1 and needle.events[-1].kind == "grasped"
+    needle.update(0.4, {1: psm1_at(world.push_angle), 2: at_tip}, {1: 0.6, 2: 0.0})
+    assert needle.holder == 2
+    # the needle now follows PSM2's jaw; drawn 30 mm up it is out of the tissue
+    lifted = at_tip.copy()
+    lifted[:3, 3] += np.array([0.0, 0.01, 0.03])
+    needle.update(0.5, {1: psm1_at(world.push_angle), 2: lifted}, {1: 0.6, 2: 0.0})
+    assert np.allclose(needle.tip_world(), tip + np.array([0.0, 0.01, 0.03]), atol=1e-9)
+    assert needle.extracted
+    # hand-off: PSM1 closes 10 mm away: nothing; closes at the grasp point, PSM2 opens: the CHENA has it
+    grasp = needle.grasp_world()
+    far = _pose(throw.R_insert, grasp + np.array([0.01, 0.0, 0.0]))
+    needle.update(0.6, {1: far, 2: lifted}, {1: 0.0, 2: 0.6})
+    assert needle.holder == 2
+    near = _pose(world.R_world(throw.R_insert), grasp + np.array([0.0, 0.0, 0.002]))
+    needle.update(0.7, {1: near, 2: lifted}, {1: 0.0, 2: 0.0})
+    needle.update(0.8, {1: near, 2: lifted}, {1: 0.0, 2: 0.6})
+    assert needle.holder == 1 and needle.events[-1].kind == "handed_off"
+    assert np.allclose(needle.T_world_needle, near)  # seated in the CHENA's fixed pose
+    kinds = [e.kind for e in needle.events]
+    assert kinds == ["inserted", "emerged", "grasped", "released", "extracted", "grasped", "handed_off"]
+
+
+def test_a_stab_away_from_the_mark_is_not_the_passage(world):
+    throw = world.throws[0]
+    needle = Needle(world.needle, world.T_task_world, throw.entry)
+    off = world.T_world_task @ _pose(throw.R_insert, throw.grasp + np.array([0.01, 0.0, -0.001]))
+    needle.update(0.0, {1: off, 2: np.eye(4)}, {1: 0.0, 2: 0.6})
+    assert not needle.inserted and needle.events[-1].kind == "stab"
+
+
+def test_surgeme_and_throw_times_from_transitions():
+    transitions = [(0.0, 1, Surgeme.POSITIONING), (2.0, 1, Surgeme.PUSH), (5.0, 1, Surgeme.PULL),
+                   (6.0, 1, Surgeme.OTHER), (6.5, 1, Surgeme.HAND_OFF), (8.0, 2, Surgeme.POSITIONING)]
+    times = surgeme_times(transitions, 9.0)
+    assert times == {"Positioning": 3.0, "Push": 3.0, "Pull": 1.0, "Hand-off": 1.5, "Other": 0.5}
+    assert throw_times(transitions, 9.0, 1) == [8.0]
