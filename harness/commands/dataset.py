@@ -9,7 +9,7 @@ trained on them never saw C-IAC's assistance). The default seeds start at 1001, 
 of the study's participant range (1..9), so a model trained on the default dataset
 comes from an operator who is not a participant.
 
-Every file is written under a temporary name and renamed, then read back with the
+Every file is written atomically (whole or absent), then read back with the
 STITCHES reader and compared bit for bit, and the folder is loaded through the same
 `stitches:DIR` spec that `ciac-harness train --dataset stitches:DIR --folds 5` takes.
 `DIR/dataset.json` lists each recording's seed, rows, label counts and run figures.
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from controller.surgeme import Surgeme
 from harness.datasets import DatasetError, Recording
 from harness.datasets.labels import parse_label
 from harness.datasets.stitches import read_stitches, write_stitches
-from harness.report import write_atomic
+from harness.atomic import write_atomic
 from harness.scenarios import load_scenario
 from harness.study.jobs import run_jobs
 from harness.training.data import load_dataset
@@ -87,15 +86,6 @@ def record(job: tuple[str, str, int, int | None]) -> dict[str, Any]:
             "real_time_factor": float(result.real_time_factor)}
 
 
-def write_recording(out: Path, recording: Recording) -> Path:
-    """Write one recording atomically (the temporary name is not *.txt, so readers skip it)."""
-    path = out / f"{recording.name}.txt"
-    tmp = out / f".{recording.name}.partial"
-    write_stitches(tmp, recording)
-    os.replace(tmp, path)
-    return path
-
-
 def check_read_back(path: Path, recording: Recording) -> None:
     """The STITCHES reader gives back exactly what was written, or a DatasetError."""
     back = read_stitches(path)
@@ -111,7 +101,8 @@ def write_dataset(runs: list[dict[str, Any]], out: Path, meta: dict[str, Any]) -
     entries = []
     for run in runs:
         recording = to_recording(run["operator"], run["seed"], run["kinematics"], run["labels"])
-        path = write_recording(out, recording)
+        path = out / f"{recording.name}.txt"
+        write_stitches(path, recording)  # atomic: whole or absent
         check_read_back(path, recording)
         counts = np.bincount(recording.labels, minlength=len(Surgeme))
         entries.append({"file": path.name, "rows": len(recording),

@@ -21,7 +21,7 @@ import json
 import sys
 from pathlib import Path
 
-from harness.report import write_atomic
+from harness.atomic import write_atomic
 from harness.scenarios import load_scenario
 from harness.study.jobs import run_jobs
 from harness.study.reaching import reaching_jobs, run_reaching

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from controller.surgeme import Surgeme  # noqa: E402
-from harness.report import write_atomic  # noqa: E402
+from harness.atomic import write_atomic  # noqa: E402
 from harness.study.paper import TABLE_II, TABLE_III  # noqa: E402
 from harness.study.statistics import CONTROLLERS, SURGEME_ROWS  # noqa: E402
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from harness.report import write_atomic
+from harness.atomic import write_atomic
 from harness.study.figures import reaching_bars_figure, surgeme_bars_figure, timeline_figure, trajectories_figure
 from harness.study.paper import ONLINE_ACCURACY
 from harness.study.suture import without_arrays
