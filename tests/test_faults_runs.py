@@ -54,6 +54,7 @@ def run(name: str, duration: float) -> FaultRow:
     ("sigma7-split", 0.55, "1 frame(s) decoded whole, 0 lost, 0 refused", (0, 2)),
     ("psm-heartbeat-stopped", 0.75, "FAULT: PSM1 heartbeat missing", (90, 112)),
     ("can-error-frame", 0.55, "FAULT: PSM1 bus reported 1 error frame", (0, 1)),
+    ("link-latency", 0.8, "lambda 0.22 -> 0.00", (148, 152)),
 ])
 def test_fault_detected_within_its_bound_and_nothing_unsafe_on_the_wire(name, duration, reaction, latency_ms):
     row = run(name, duration)

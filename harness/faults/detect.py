@@ -39,7 +39,8 @@ class Detector:
         self.problem: str | None = None  # why the row cannot pass although something was seen
         self._baseline: dict[str, int] | None = None
         self._previous: dict[str, int] = {}
-        self._lambda_at_onset: float | None = None
+        self._previous_lambda: float | None = None
+        self._lambda_at_onset: float | None = None  # as it was on the tick before the onset
         self._touched: list[int] = []
 
     def _counters(self, rig: Rig) -> dict[str, int]:
@@ -50,11 +51,10 @@ class Detector:
         """Called after every tick with the injector's onset so far (None: not yet)."""
         counters = self._counters(rig)
         if onset is None:
-            self._previous = counters
+            self._previous, self._previous_lambda = counters, _lambda(rig, self.arm)
             return
         if self._baseline is None:  # the tick of the onset: compare with the tick before it
-            self._baseline = self._previous
-            self._lambda_at_onset = _lambda(rig, self.arm)
+            self._baseline, self._lambda_at_onset = self._previous, self._previous_lambda
         self._touched = touched or []
         if self.detection is None:
             for reaction in self.expect.any_of:
