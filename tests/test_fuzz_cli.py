@@ -6,10 +6,20 @@ the decoder must reject on the field itself, and the counts are known in advance
 """
 from __future__ import annotations
 
+import argparse
+
 import pytest
 
-from harness.cli import main
+from harness.commands import fuzz
 from harness.fuzzing.sigma7 import FRAMING, run_sigma7_fuzz
+
+
+def main(argv: list[str]) -> int:
+    """`ciac-harness ARGV` for this one command (harness.cli would import every command)."""
+    parser = argparse.ArgumentParser()
+    fuzz.register(parser.add_subparsers())
+    args = parser.parse_args(argv)
+    return args.func(args)
 
 
 @pytest.mark.parametrize("key", [None, bytes(range(32))], ids=["plain", "authenticated"])
@@ -23,6 +33,7 @@ def test_field_mutations_are_rejected_for_their_field_and_only_intact_frames_com
             assert report.rejected[reason] == count, reason
     assert (report.rejected["bad_tag"] > 1000) == (key is not None)
     assert report.mutations["garbage"] > 1000 and report.rejected["bad_magic"] > 500
+    assert report.mutations["bit_flip"] > 1000 and report.mutations["truncate"] > 1000
 
 
 def test_cli_runs_the_frame_fuzzers_and_prints_their_counts(capsys):

@@ -6,7 +6,8 @@ valid CRC (and, under a key, a valid HMAC tag unless the tag is the target), so 
 decoder must reject it on that field alone, and the count of each reason is known in
 advance (exactly, or as a lower bound for the framing reasons, see FRAMING): wrong magic, version, type or length field, a bad CRC, a forged
 tag, NaN/inf in the payload or the timestamp, bent rotations, undefined buttons,
-duplicate and replayed sequences, stale timestamps, garbage between frames. The
+duplicate and replayed sequences, stale timestamps, garbage between frames; and,
+without a known reason, bit flips anywhere and frames cut short. The
 stream is fed in random chunk sizes (down to one byte), plain and authenticated.
 The frames that survived intact, and only those, must come out in order, each with
 finite fields and an orthonormal rotation.
@@ -50,6 +51,8 @@ MUTATIONS: dict[str, str | None] = {
     "stale_timestamp": "stale_timestamp",
     "forged_tag": "bad_tag",  # keyed streams only
     "garbage": None,  # bytes without a magic between two frames: skipped
+    "bit_flip": "",  # 1-3 bits anywhere: refused, for a reason that depends on where they fell
+    "truncate": "",  # the frame cut short and the next one following: refused
 }
 ORTHONORMAL = 1e-6
 #: reasons judged before the CRC: after a rejected frame the decoder rescans from the byte
@@ -128,7 +131,14 @@ def _stream(rng: random.Random, frames: int, key: bytes | None, report: Sigma7Fu
         elif kind == "length":
             header = header[:4] + struct.pack("<H", rng.choice((0, 1, 163, 165, 0xFFFF))) + header[6:]
         frame = _seal(header + payload, key)
-        if kind == "crc":
+        if kind == "bit_flip":  # CRC-32 detects every error of up to 3 bits
+            flipped = bytearray(frame)
+            for bit in rng.sample(range(len(frame) * 8), rng.randint(1, 3)):
+                flipped[bit // 8] ^= 1 << (bit % 8)
+            frame = bytes(flipped)
+        elif kind == "truncate":  # at least the CRC cut off, or the next byte could complete the frame
+            frame = frame[:rng.randrange(1, len(frame) - CRC.size)]
+        elif kind == "crc":
             frame = frame[:-4] + bytes(b ^ m for b, m in zip(frame[-4:], rng.randbytes(3) + b"\x01"))
         elif kind == "forged_tag":
             body = frame[:-(TAG_SIZE + CRC.size)] + rng.randbytes(TAG_SIZE)
@@ -138,7 +148,7 @@ def _stream(rng: random.Random, frames: int, key: bytes | None, report: Sigma7Fu
             intact.append(frame)
             expected.append(seq)
             last_ts = ts
-        else:
+        elif MUTATIONS[kind]:
             report.expected[MUTATIONS[kind]] += 1
     return b"".join(chunks), expected
 
