@@ -39,22 +39,21 @@ def table_ii(summary: dict[str, Any]) -> str:
         if row is None:
             continue
         cells = [_ms(m, s) for m, s in zip(row["total_per_entry_mean_s"], row["total_per_entry_std_s"])]
-        lines.append(f"| {_NAMES[c]} (harness) | " + " | ".join(cells)
-                     + f" | {_ms(row['total_mean_s'], row['total_std_s'])} | {_ms(row['reach_mean_s'], row['reach_std_s'])} |")
+        cells += [_ms(row["total_mean_s"], row["total_std_s"]), _ms(row["reach_mean_s"], row["reach_std_s"])]
+        lines.append(f"| {_NAMES[c]} (harness) | " + " | ".join(cells) + " |")
         entries, total = TABLE_II[c]
-        lines.append(f"| {_NAMES[c]} (paper) | " + " | ".join(_ms(*e, digits=1) for e in entries)
-                     + f" | {_ms(*total, digits=1)} | --- |")
+        paper = [_ms(*e, digits=1) for e in entries] + [_ms(*total, digits=1), "---"]
+        lines.append(f"| {_NAMES[c]} (paper) | " + " | ".join(paper) + " |")
     trad, ciac = (summary["controllers"].get(c, {}) for c in CONTROLLERS)
-    change = relative_change(trad.get("total_mean_s"), ciac.get("total_mean_s"))
     paper_change = relative_change(TABLE_II["traditional"][1][0], TABLE_II["ciac"][1][0])
     lines += ["", "| Test (traditional vs C-IAC) | z | p (harness) | p (paper) | change of mean (harness) | (paper) |",
               "|---|---|---|---|---|---|"]
-    for key, what, p_paper, ch, ch_paper in (("ranksum", "rank-sum, reach + insert", f"{TABLE_II_P}", change, paper_change),
-                                              ("ranksum_reach", "rank-sum, reach only", "---",
-                                               relative_change(trad.get("reach_mean_s"), ciac.get("reach_mean_s")), None)):
+    for key, mean, what, p_paper, ch_paper in (("ranksum", "total_mean_s", "reach + insert", f"{TABLE_II_P}", paper_change),
+                                               ("ranksum_reach", "reach_mean_s", "reach only", "---", None)):
         test = summary.get(key)
         z = "-" if test is None else f"{test['statistic']:.2f}"
-        lines.append(f"| {what} | {z} | {_p(test)} | {p_paper} | {_pct(ch)} | {_pct(ch_paper)} |")
+        change = relative_change(trad.get(mean), ciac.get(mean))
+        lines.append(f"| rank-sum, {what} | {z} | {_p(test)} | {p_paper} | {_pct(change)} | {_pct(ch_paper)} |")
     return "\n".join(lines)
 
 
