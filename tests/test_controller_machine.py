@@ -14,7 +14,11 @@ from controller import kinematics
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ARM, ControllerBed
-from harness.fuzzing.controller_machine import ControllerMachine, run_controller_fuzz
+from harness.fuzzing.controller_machine import (
+    VELOCITY_BOUND,
+    ControllerMachine,
+    run_controller_fuzz,
+)
 from harness.rig import aim_joints
 
 EXAMPLES, STEPS = 200, 20
@@ -104,7 +108,7 @@ def test_a_stalled_loop_does_not_license_a_jump(period):
         values = [0.2, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
         after = bed.tick(period, bed.master.state(bed.clock.now() + period, values, int(Buttons.PRESENCE)))
         steps = np.abs(np.subtract(after[0].position, before))
-        bound = np.array([np.pi, np.pi, 0.2, 2 * np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi]) * 0.002 + 1e-6
+        bound = np.array(VELOCITY_BOUND) * 0.002 + 1e-6
         assert np.all(steps <= bound) and steps.max() > 0.0, steps
     finally:
         bed.close()

@@ -42,6 +42,7 @@ from controller import kinematics
 from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence
+from controller.rate_limit import JAW_VELOCITY_LIMIT, JOINT_VELOCITY_LIMITS
 from controller.safety import SupervisorState
 from controller.surgeme import Surgeme
 from firmware_io.psm_limits import LIMIT_SLACK
@@ -54,9 +55,9 @@ from harness.scene import Scene
 PERIOD = 0.001
 WATCHDOG = 0.030  # the bench default: master samples older than this may not move the arm
 HEARTBEAT_TIMEOUT = 0.100
-#: the dVRK PSM's joint velocity limits (rad/s, m/s insertion; the jaw last): 180 deg/s outer
-#: yaw and pitch, 0.2 m/s insertion, 360 deg/s roll, wrist and jaw
-VELOCITY_BOUND = (math.pi, math.pi, 0.2, 2 * math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+#: the velocity bound the controller declares (rad/s, m/s insertion; the jaw last): the dVRK
+#: PSM's joint-trajectory maxima
+VELOCITY_BOUND = (*JOINT_VELOCITY_LIMITS, JAW_VELOCITY_LIMIT)
 MAX_BOUND_DT = 2 * PERIOD  # a stalled loop does not license a larger step
 F32_SLACK = 1e-6  # setpoints cross the bus as float32
 STILL = {"DISABLED", "HOLD", "ALIGNING", "FAULT"}
