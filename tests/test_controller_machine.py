@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from controller import kinematics
+from controller.controller import Controller
+from controller.rate_limit import RateLimiter
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ARM, ControllerBed
@@ -112,3 +114,19 @@ def test_a_stalled_loop_does_not_license_a_jump(period):
         assert np.all(steps <= bound) and steps.max() > 0.0, steps
     finally:
         bed.close()
+
+
+def _no_rate_limit(monkeypatch):
+    monkeypatch.setattr(RateLimiter, "limit", lambda self, previous, wanted, period: (wanted, None))
+
+
+def _hold_in_fault(monkeypatch):
+    monkeypatch.setattr(Controller, "_stop", lambda self, link: self._hold(link) if link.command is not None else None)
+
+
+@pytest.mark.parametrize("sabotage, found", [(_no_rate_limit, "stepped"), (_hold_in_fault, "a setpoint in FAULT")],
+                         ids=["no rate limit", "setpoints in FAULT"])
+def test_the_machine_catches_a_controller_that_breaks_its_contract(monkeypatch, sabotage, found):
+    sabotage(monkeypatch)
+    report = run_controller_fuzz(60, STEPS)
+    assert report.failures and found in report.failures[0], report.failures
