@@ -27,7 +27,10 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
+from controller import kinematics
+from controller.alignment import aligned_master_rotation
 from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster
+from controller.teleop import R_CAMERA_MASTER
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import Sigma7State
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
@@ -108,9 +111,11 @@ def interrupt_on_sigterm() -> Iterator[None]:
 class WanderingHand:
     """A present operator's hand drifting between seeded points by minimum-jerk moves and rests."""
 
-    def __init__(self, seed: int, radius: float = 0.015, move_s: tuple[float, float] = (1.0, 2.0),
+    def __init__(self, seed: int, rotation: np.ndarray = np.eye(3), radius: float = 0.015,
+                 move_s: tuple[float, float] = (1.0, 2.0),
                  rest_s: tuple[float, float] = (0.3, 1.0), gripper: float = 0.3) -> None:
         self._rng = np.random.default_rng(seed)
+        self.rotation = rotation  # held aligned with the tool, so that teleoperation engages
         self.radius, self.move_s, self.rest_s, self.gripper = radius, move_s, rest_s, gripper
         self._move = Submovement(0.0, 1.0, np.zeros(3), np.zeros(3))
         self._rest = 0.0
@@ -126,16 +131,16 @@ class WanderingHand:
         while now >= self._move.end + self._rest:
             self._next()
         position, velocity = self._move.at(now)
-        return hand_state(position, velocity, self.gripper)
+        return hand_state(position, velocity, self.gripper, rotation=self.rotation)
 
 
-def still_hand(seed: int) -> Callable[[float], Sigma7State]:
-    """A present hand that does not move (the seed is unused: nothing is random)."""
-    state = hand_state(np.zeros(3), np.zeros(3))
+def still_hand(seed: int, rotation: np.ndarray = np.eye(3)) -> Callable[[float], Sigma7State]:
+    """A present hand that does not move, aligned with its tool (the seed is unused)."""
+    state = hand_state(np.zeros(3), np.zeros(3), rotation=rotation)
     return lambda now: state
 
 
-HANDS: dict[str, Callable[[int], Callable[[float], Sigma7State]]] = {"wander": WanderingHand, "still": still_hand}
+HANDS: dict[str, Callable[[int, np.ndarray], Callable[[float], Sigma7State]]] = {"wander": WanderingHand, "still": still_hand}
 
 
 @dataclass(frozen=True)
@@ -174,7 +179,7 @@ class EmulatedDvrk:
         self.world = PsmWorld(self.scene)
         self.psms: dict[int, EmulatedPsm] = {}
         self._device_buses: list[can.BusABC] = []
-        channels = {}
+        channels, rotations = {}, {}
         run = next(_run_ids)
         for arm, (_, name) in PAIRS.items():
             virtual = f"ciac-emulate{run}-{name}"
@@ -182,12 +187,15 @@ class EmulatedDvrk:
             self._device_buses.append(bus)
             psm = EmulatedPsm(self.world, arm, bus, cable_stretch=CableStretch(CableStretchConfig(seed=seed * 10 + arm)))
             tip_base = np.linalg.inv(self.scene.T_world_psm(arm)) @ np.append(PARKED_TIPS[arm], 1.0)
-            psm.reset_joints(aim_joints(tip_base[:3]), jaw=0.3)
+            joints = aim_joints(tip_base[:3])
+            psm.reset_joints(joints, jaw=0.3)
             self.psms[arm] = psm
+            R_psm_master = R_camera_psm(self.scene, arm).T @ R_CAMERA_MASTER
+            rotations[arm] = aligned_master_rotation(R_psm_master, kinematics.forward(joints))
             channels[name] = functools.partial(can.Bus, interface="virtual", channel=virtual, fd=True)
         self.socketcand = SocketcandServer(channels, port=ports.socketcand)
         self.masters = {
-            side: RealtimeSigma7Service(HANDS[hand](seed * 10 + arm), clock=self.clock,
+            side: RealtimeSigma7Service(HANDS[hand](seed * 10 + arm, rotations[arm]), clock=self.clock,
                                         port=getattr(ports, side), seed=seed * 10 + arm)
             for arm, (side, _) in PAIRS.items()
         }

@@ -48,11 +48,13 @@ def aim_joints(p_base: np.ndarray) -> np.ndarray:
     return q
 
 
-def hand_state(position: np.ndarray, velocity: np.ndarray, gripper: float = 0.3, clutch: bool = False) -> Sigma7State:
-    """A sigma.7 state for a hand held level, present, at `position` (master frame)."""
+def hand_state(position: np.ndarray, velocity: np.ndarray, gripper: float = 0.3, clutch: bool = False,
+               rotation: np.ndarray = _LEVEL) -> Sigma7State:
+    """A sigma.7 state for a present hand at `position` (master frame), held at `rotation`
+    (level by default; `harness.runner.aligned_hands` gives the one aligned with the tool)."""
     buttons = Buttons.PRESENCE | (Buttons.CLUTCH if clutch else Buttons(0))
     return Sigma7State(
-        position=position, rotation=_LEVEL, linear_velocity=velocity, angular_velocity=_STILL,
+        position=position, rotation=rotation, linear_velocity=velocity, angular_velocity=_STILL,
         gripper_angle=gripper, gripper_velocity=0.0, buttons=buttons,
     )
 

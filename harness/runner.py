@@ -114,11 +114,6 @@ def aligned_hands(rig: Rig, joints: dict[int, np.ndarray]) -> dict[int, np.ndarr
                                          kinematics.forward(joints[arm])) for arm in ARMS}
 
 
-def held_at(state: Sigma7State, rotation: np.ndarray) -> Sigma7State:
-    """`state` (a level hand from `hand_state`) with the hand turned to `rotation`."""
-    return replace(state, rotation=rotation)
-
-
 def _entry_points_task(scenario: Scenario) -> list[np.ndarray]:
     task = scenario.task
     start = np.asarray(task.start, dtype=float)
@@ -199,7 +194,7 @@ def run_scenario(
         tracker = ReachTracker(goals, scenario.task.tolerance)
         finish_tips: dict[int, np.ndarray] = {}
         rotations = aligned_hands(rig, joints)
-        idle_hand = held_at(hand_state(np.zeros(3), np.zeros(3)), rotations[2])
+        idle_hand = hand_state(np.zeros(3), np.zeros(3), rotation=rotations[2])
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen_tip: np.ndarray | None = None
         tip = start_world
@@ -217,7 +212,7 @@ def run_scenario(
                 finish_tips[index_before] = tip.copy()
             if camera is not None:
                 camera.step(now)
-            hands = {1: held_at(hand_state(position, velocity), rotations[1]), 2: idle_hand}
+            hands = {1: hand_state(position, velocity, rotation=rotations[1]), 2: idle_hand}
             for hook in hooks:
                 hook.before_tick(now, rig, hands)
             rig.tick(now, scenario.period, hands)

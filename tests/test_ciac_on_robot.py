@@ -8,7 +8,7 @@ from controller.confidence import LinearRampConfidence
 from controller.surgeme import Surgeme
 from controller.teleop import R_CAMERA_MASTER
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands, held_at
+from harness.runner import _start_joints, _to_world, aligned_hands
 from harness.scenarios import load_scenario
 
 
@@ -48,8 +48,8 @@ def _drift_along_wound(controller: str, drift: float = 0.010, lam_max: float = 0
             for _ in range(round(seconds / period)):
                 now = rig.clock.advance(period)
                 hand = hand + velocity * period
-                rig.tick(now, period, {1: held_at(hand_state(hand, velocity), turned[1]),
-                                       2: held_at(hand_state(np.zeros(3), np.zeros(3)), turned[2])})
+                rig.tick(now, period, {1: hand_state(hand, velocity, rotation=turned[1]),
+                                       2: hand_state(np.zeros(3), np.zeros(3), rotation=turned[2])})
 
         run(0.6)
         before = rig.T_world_tip(1)[:3, 3].copy()
@@ -86,8 +86,8 @@ def test_clutch_holds_the_arm_while_ciac_keeps_its_tick():
             for _ in range(round(seconds / period)):
                 now = rig.clock.advance(period)
                 hand = hand + np.array([0.0, 0.02, 0.0]) * period
-                rig.tick(now, period, {1: held_at(hand_state(hand, np.zeros(3), clutch=clutch), turned[1]),
-                                       2: held_at(hand_state(np.zeros(3), np.zeros(3)), turned[2])})
+                rig.tick(now, period, {1: hand_state(hand, np.zeros(3), clutch=clutch, rotation=turned[1]),
+                                       2: hand_state(np.zeros(3), np.zeros(3), rotation=turned[2])})
             if not clutch:
                 q_before = rig.emulated_psms[1].true_joint_positions().copy()
         record = assist.record()

@@ -5,7 +5,7 @@ import pytest
 
 from controller.safety import SupervisorState
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands, held_at
+from harness.runner import _start_joints, _to_world, aligned_hands
 from harness.scenarios import load_scenario
 
 
@@ -22,7 +22,7 @@ def rig():
 def _run(rig, seconds):
     for _ in range(round(seconds / 0.001)):
         now = rig.clock.advance(0.001)
-        rig.tick(now, 0.001, {arm: held_at(hand_state(np.zeros(3), np.zeros(3)), rig.turned[arm]) for arm in (1, 2)})
+        rig.tick(now, 0.001, {arm: hand_state(np.zeros(3), np.zeros(3), rotation=rig.turned[arm]) for arm in (1, 2)})
 
 
 def _fault(rig):

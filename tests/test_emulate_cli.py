@@ -42,7 +42,7 @@ def test_the_controller_dry_runs_against_emulate_in_another_process(tmp_path):
     assert "interrupted" in served and "served" in served
     figures = json.loads(out.read_text())
     enabled = {(e["arm"], e["state"]) for e in figures["safety_events"]}
-    assert {(1, "ALIGNING"), (2, "ALIGNING")} <= enabled  # enabled, homed, held (level hands: not aligned)
+    assert {(1, "ENABLED"), (2, "ENABLED")} <= enabled
     for arm in figures["arms"].values():
         assert arm["master"]["accepted"] > 100 and arm["master"]["rejected"] == {}
         assert arm["psm"]["ticks_with_fresh_state"] > 50 and arm["psm"]["rejected"] == {}

@@ -121,7 +121,7 @@ def test_the_production_controller_enables_both_arms_against_the_service(fast_th
         dvrk.close()
     for figures in (first, second):
         enabled = {(e["arm"], e["state"]) for e in figures["safety_events"]}
-        assert {(1, "ALIGNING"), (2, "ALIGNING")} <= enabled  # enabled, homed, held (level hands: not aligned)
+        assert {(1, "ENABLED"), (2, "ENABLED")} <= enabled
         for arm in figures["arms"].values():
             assert arm["master"]["accepted"] > 100 and arm["master"]["rejected"] == {}
             assert arm["psm"]["ticks_with_fresh_state"] > 50 and arm["psm"]["rejected"] == {}

@@ -4,14 +4,16 @@ from __future__ import annotations
 import numpy as np
 
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world
+from harness.runner import _start_joints, _to_world, aligned_hands
 from harness.scenarios import load_scenario
 
 
 def _drive(bus_interface: str) -> tuple[np.ndarray, np.ndarray]:
     """Every joint setpoint the controller sent and every true joint position, 0.6 s of a moving hand."""
     scenario = load_scenario("target-reaching")
-    rig = build_rig(scenario, 5, _start_joints(scenario, _to_world(scenario, scenario.task.start)), bus_interface)
+    joints = _start_joints(scenario, _to_world(scenario, scenario.task.start))
+    rig = build_rig(scenario, 5, joints, bus_interface)
+    turned = aligned_hands(rig, joints)
     commands, joints = [], []
     try:
         hand = np.zeros(3)
@@ -19,7 +21,8 @@ def _drive(bus_interface: str) -> tuple[np.ndarray, np.ndarray]:
             now = rig.clock.advance(scenario.period)
             if tick > 200:
                 hand = hand + np.array([0.02, -0.01, 0.005]) * scenario.period
-            rig.tick(now, scenario.period, {1: hand_state(hand, np.zeros(3)), 2: hand_state(np.zeros(3), np.zeros(3))})
+            rig.tick(now, scenario.period, {1: hand_state(hand, np.zeros(3), rotation=turned[1]),
+                                            2: hand_state(np.zeros(3), np.zeros(3), rotation=turned[2])})
             link = rig.controller.links[1]
             if link.command is not None:
                 commands.append(np.append(link.command.q, link.command.jaw))

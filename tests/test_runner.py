@@ -5,7 +5,7 @@ import pytest
 from controller.safety import SupervisorState
 from harness.recording import read_messages
 from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands, held_at, run_scenario
+from harness.runner import _start_joints, _to_world, aligned_hands, run_scenario
 from harness.scenarios import load_scenario
 
 
@@ -55,7 +55,7 @@ class _Bench:
             if move is not None:
                 self.hand[1] = self.hand[1] + move * self.scenario.period
             rig.tick(now, self.scenario.period,
-                     {arm: held_at(hand_state(p, np.zeros(3)), self.turned[arm]) for arm, p in self.hand.items()})
+                     {arm: hand_state(p, np.zeros(3), rotation=self.turned[arm]) for arm, p in self.hand.items()})
 
     def close(self):
         self.rig.close()
