@@ -196,6 +196,7 @@ class Controller:
         h.master_valid = usable or state_m is None
         h.present, h.clutch = link.present, link.clutch
         h.psm_state, h.psm_fault = psm.robot_state, psm.fault_code
+        h.psm_fault_time = psm.fault.timestamp if psm.fault is not None else -math.inf
         h.heartbeat_age, h.state_age = psm.heartbeat_age(), psm.state_age()
         h.bus_errors, h.send_errors = psm.bus_errors, psm.send_errors
         h.homed = link.command is not None

@@ -9,8 +9,9 @@ States and transitions (checked in this order every tick; the first that applies
 | from                      | condition (kind of the event)                                  | to       |
 |---------------------------|----------------------------------------------------------------|----------|
 | FAULT                     | nothing: only `reset()` leaves it (`reset`)                     | DISABLED |
-| HOMING..HOLD              | FAULT frame or fault code from the PSM (`psm_fault`; a code     | FAULT    |
-|                           | left from before a reset is cleared by the next ENABLE)         |          |
+| any but FAULT             | a FAULT frame from the PSM received after the last reset        | FAULT    |
+|                           | (`psm_fault`; the code the reset acknowledged is cleared by the |          |
+|                           | next ENABLE)                                                    |          |
 | any but FAULT             | new CAN error frame(s) on the bus (`bus_error`)                 | FAULT    |
 | any but FAULT             | sends refused on `send_error_ticks` ticks in a row (`bus_off`)  | FAULT    |
 | HOMING..HOLD              | heartbeat older than `heartbeat_timeout` (`heartbeat_lost`)     | FAULT    |
@@ -122,6 +123,7 @@ class ArmHealth:
     heartbeat_age: float = math.inf
     state_age: float = math.inf  # s since the newest joint state arrived
     psm_fault: str | None = None
+    psm_fault_time: float = -math.inf  # when the client received that FAULT frame
     bus_errors: int = 0  # CAN error frames (cumulative)
     send_errors: int = 0  # frames the bus refused (cumulative)
     homed: bool = False  # a setpoint to hold exists
@@ -156,7 +158,8 @@ class ArmSupervisor:
         self.reject_limit, self.reject_window, self.send_error_ticks = reject_limit, reject_window, send_error_ticks
         self.state = SupervisorState.DISABLED
         self.events: list[SafetyEvent] = []
-        self._rebase = True  # take the next tick's counters as the baseline
+        self._rebase = False  # counters start from zero: anything counted before the first tick is new
+        self._acknowledged = -math.inf  # FAULT frames received up to the last reset are acknowledged
         self._seen_rejects = self._seen_bus = self._seen_sends = 0  # the counters at the last tick
         self._rejects: deque[float] = deque(maxlen=reject_limit)  # times of the latest integrity rejects
         self._send_error_streak = 0
@@ -171,9 +174,10 @@ class ArmSupervisor:
         self._go(now, SupervisorState.FAULT, kind, reason)
 
     def reset(self, now: float) -> None:
-        """The operator's explicit acknowledgement of a fault: back to DISABLED, counters rebased."""
+        """The operator's explicit acknowledgement of a fault: back to DISABLED, counters rebased,
+        the FAULT frames received so far acknowledged."""
         self._go(now, SupervisorState.DISABLED, "reset", "reset by operator")
-        self._rebase = True
+        self._rebase, self._acknowledged = True, now
         self._rejects.clear()
         self._send_error_streak = 0
 
@@ -195,7 +199,7 @@ class ArmSupervisor:
 
     def _fault_reason(self, h: ArmHealth, new_bus: int) -> tuple[str, str] | None:
         arm = self.arm
-        if h.psm_fault is not None and self.state is not SupervisorState.DISABLED:
+        if h.psm_fault is not None and h.psm_fault_time > self._acknowledged:
             return "psm_fault", f"PSM{arm} reported fault {h.psm_fault}"
         if new_bus:
             return "bus_error", f"PSM{arm} bus reported {new_bus} error frame(s)"

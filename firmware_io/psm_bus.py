@@ -73,6 +73,7 @@ class PsmJoints(Protocol):
     rejected: Counter[str]
     bus_errors: int
     send_errors: int
+    fault: FaultReport | None  # the latest FAULT frame, with the time it was received
 
     @property
     def robot_state(self) -> str | None: ...

@@ -20,7 +20,7 @@ from controller.link_budget import LinkBudget
 from controller.safety import ArmSupervisor
 from controller.teleop import TeleopMapping
 from firmware_io.clock import SimulatedClock
-from firmware_io.psm_bus import JointState, Pose
+from firmware_io.psm_bus import FaultReport, JointState, Pose
 from firmware_io.psm_limits import limit_violation
 from firmware_io.sigma7_frames import (
     Buttons,
@@ -73,7 +73,7 @@ class FakePsm:
     def __init__(self, clock: SimulatedClock, q0: list[float] = Q0) -> None:
         self.clock = clock
         self.robot_state: str | None = "DISABLED"
-        self.fault_code: str | None = None
+        self.fault: FaultReport | None = None
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
         self.send_errors = 0
@@ -117,8 +117,17 @@ class FakePsm:
         if self.robot_state == "ENABLED":
             self.q = values
 
+    @property
+    def fault_code(self) -> str | None:
+        return None if self.fault is None else self.fault.code
+
+    @fault_code.setter
+    def fault_code(self, code: str | None) -> None:
+        """A FAULT frame with `code` received now (None: cleared)."""
+        self.fault = None if code is None else FaultReport(code, None, None, self.clock.now())
+
     def enable(self) -> None:
-        self.fault_code = None
+        self.fault = None
         self.commands.append((self.clock.now(), "ENABLE"))
         if self.robot_state == "DISABLED":
             self.robot_state = "ENABLED"

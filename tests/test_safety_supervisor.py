@@ -75,7 +75,7 @@ def test_three_integrity_rejects_within_100_ms_hold_until_100_ms_without_one():
 
 
 @pytest.mark.parametrize("change, kind", [
-    ({"psm_fault": "TRACKING_ERROR"}, "psm_fault"),
+    ({"psm_fault": "TRACKING_ERROR", "psm_fault_time": 0.003}, "psm_fault"),
     ({"bus_errors": 1}, "bus_error"),
     ({"heartbeat_age": 0.101}, "heartbeat_lost"),
     ({"psm_state": "BOOT"}, "psm_reboot"),
@@ -104,10 +104,16 @@ def test_bus_off_faults_after_three_ticks_of_refused_sends():
                  (0.005, _healthy(send_errors=2)), (0.006, _healthy(send_errors=2))) == [S.ENABLED] * 4
 
 
-def test_a_stale_fault_code_does_not_stop_a_disabled_arm_from_enabling():
+def test_a_fault_frame_faults_even_a_disabled_arm_and_its_reset_acknowledges_it():
     sup = ArmSupervisor(1)
-    assert sup.evaluate(0.0, _healthy(psm_state="DISABLED", psm_fault="ESTOP", homed=False)) is S.DISABLED
-    assert sup.evaluate(0.001, _healthy(homed=False)) is S.HOMING
+    fault = {"psm_state": "DISABLED", "psm_fault": "ESTOP", "psm_fault_time": 0.0, "homed": False}
+    assert sup.evaluate(0.0, _healthy(**fault)) is S.FAULT and sup.events[-1].kind == "psm_fault"
+    sup.reset(0.5)
+    # the client keeps the acknowledged code until the next ENABLE: it must not fault again
+    assert sup.evaluate(0.501, _healthy(**fault)) is S.DISABLED
+    assert sup.evaluate(0.502, _healthy(homed=False)) is S.HOMING
+    # a new FAULT frame after the reset does
+    assert sup.evaluate(0.503, _healthy(psm_fault="POWER", psm_fault_time=0.503, homed=False)) is S.FAULT
 
 
 def test_controller_detections_latch_fault_with_their_kind():
