@@ -23,7 +23,8 @@ KEY = b"k" * 32  # tests only; a real key comes from sigma7_auth.load_key
 IMPAIRMENTS = {
     "paper_50ms": LinkImpairment(),
     "no_delay": LinkImpairment(delay=0.0),
-    "jitter_loss": LinkImpairment(delay=0.02, jitter=0.002, loss=0.05, reorder=0.05),
+    # TCP: jitter and reordering show as late bursts, a lost segment as a 200 ms retransmission
+    "jitter_loss": LinkImpairment(delay=0.02, jitter=0.002, loss=0.002, reorder=0.05),
     "authenticated_50ms": LinkImpairment(),
 }
 
@@ -87,7 +88,7 @@ def test_states_arrive_intact_in_order_and_newest_wins(link):
         sent[link.server.published] = sample
         if polled is not None:
             got.append(polled)
-    assert len(got) > 100  # with 2 ms jitter on a 1 ms period many frames are overtaken
+    assert len(got) > 20  # bursts (head-of-line blocking) arrive together: only the newest is taken
     seqs = [s.sequence for s in got]
     assert seqs == sorted(set(seqs))
     for state in got:
@@ -195,7 +196,8 @@ def test_lock_step_runs_are_identical_for_a_seed():
         return trace, counts
     first, again, other = run(11), run(11), run(12)
     assert first == again and first != other
-    assert first[1]["old_sequence"] > 0  # the jitter reordered frames, and they were refused
+    # TCP never reorders: nothing is refused as old; every corrupted frame is caught
+    assert "old_sequence" not in first[1] and sum(first[1].values()) > 0
 
 
 def test_split_frames_over_tcp_are_reassembled():

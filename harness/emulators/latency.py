@@ -30,6 +30,9 @@ class LinkImpairment(BaseModel):
         description="probability that an item is held one extra period and so overtaken",
     )
     reorder_hold: float = Field(0.002, ge=0.0, description="extra hold of a reordered item, s")
+    retransmit: float = Field(
+        0.200, ge=0.0, description="on a stream link, how late a lost segment arrives (Linux's minimum RTO), s",
+    )
 
 
 @dataclass(order=True)
@@ -42,31 +45,43 @@ class _Pending(Generic[T]):
 class DelayLine(Generic[T]):
     """A seeded queue that releases items once their (impaired) delay has elapsed.
 
-    Without jitter or reordering, items leave in the order they came in. With jitter,
-    later items may overtake earlier ones, as on a real network.
+    A datagram link (`stream=False`: the CAN shim, the camera feed) may lose items, and
+    with jitter or reordering later items may overtake earlier ones. A stream link
+    (`stream=True`: TCP) never loses or reorders: a lost segment arrives `retransmit`
+    late, and every item waits for the one before it (head-of-line blocking), so jitter
+    and reordering show as bursts of late items, as they do on TCP.
     """
 
-    def __init__(self, impairment: LinkImpairment | None = None, seed: int = 0) -> None:
+    def __init__(self, impairment: LinkImpairment | None = None, seed: int = 0, stream: bool = False) -> None:
         self.impairment = impairment or LinkImpairment()
+        self.stream = stream
+        self._last_release_ns = -1
         self._rng = np.random.default_rng(seed)
         self._heap: list[_Pending[T]] = []
         self._count = 0
         self.dropped = 0
+        self.retransmitted = 0
         self.reordered = 0
 
     def push(self, now: float, item: T) -> None:
         imp = self.impairment
-        if imp.loss and self._rng.random() < imp.loss:
-            self.dropped += 1
-            return
         delay = imp.delay
+        if imp.loss and self._rng.random() < imp.loss:
+            if not self.stream:
+                self.dropped += 1
+                return
+            self.retransmitted += 1
+            delay += imp.retransmit
         if imp.jitter:
             delay = max(0.0, delay + self._rng.normal(0.0, imp.jitter))
         if imp.reorder and self._rng.random() < imp.reorder:
             delay += imp.reorder_hold
             self.reordered += 1
         self._count += 1
-        heapq.heappush(self._heap, _Pending(round((now + delay) * 1e9), self._count, item))
+        release_ns = round((now + delay) * 1e9)
+        if self.stream:
+            release_ns = self._last_release_ns = max(release_ns, self._last_release_ns)
+        heapq.heappush(self._heap, _Pending(release_ns, self._count, item))
 
     def pop_due(self, now: float) -> list[T]:
         """Every item whose release time is at or before `now`, in release order."""

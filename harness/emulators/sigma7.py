@@ -71,9 +71,9 @@ class EmulatedSigma7Server:
         self._state_key: bytes | None = None
         self.host, self.port = host, port
         self._seed, self._connections = seed, 0
-        self._line: DelayLine[bytes] = DelayLine(impairment or LinkImpairment(), seed)
+        self._line: DelayLine[bytes] = DelayLine(impairment or LinkImpairment(), seed, stream=True)
         self._return: DelayLine[ForceCommand] | None = (
-            DelayLine(return_impairment, seed + 1) if return_impairment is not None else None)
+            DelayLine(return_impairment, seed + 1, stream=True) if return_impairment is not None else None)
         self._rng = np.random.default_rng([seed, 7])
         self._listener: socket.socket | None = None
         self._conn: socket.socket | None = None
@@ -177,6 +177,14 @@ class EmulatedSigma7Server:
         self.published += 1
         self._line.push(now, frame)
 
+    @property
+    def impairment(self) -> LinkImpairment:
+        return self._line.impairment
+
+    def set_impairment(self, impairment: LinkImpairment) -> None:
+        """Change what the link does to frames sent from now on (frames in flight keep theirs)."""
+        self._line.impairment = impairment
+
     def pump(self, now: float) -> None:
         """Write every frame due by `now`; read and decode the force frames that came back."""
         if self._conn is None or self._tx is None:
@@ -219,7 +227,7 @@ class EmulatedSigma7Server:
         self._sent_before += self._tx.bytes_sent
         self._conn, self._tx = None, None
         self._connections += 1  # frames in flight die with the connection:
-        self._line = DelayLine(self._line.impairment, self._seed + self._connections)
+        self._line = DelayLine(self._line.impairment, self._seed + self._connections, stream=True)
         self.client_connected = False
 
     def close(self) -> None:

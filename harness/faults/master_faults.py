@@ -1,8 +1,7 @@
 """Faults of the teleoperation link: the sigma.7's bytes, its pose, its connection, its delay.
 
-Private attributes reached from outside (the emulator is its owner's file): the sigma.7
-server's send queue `_tx`, wrapped by a `WireTap`, and its delay line's impairment
-(`_line.impairment`), replaced to change the link's latency.
+The link's latency changes through the server's `set_impairment`; the damage to the
+bytes wraps the server's send queue `_tx` (a private attribute) in a `WireTap`.
 """
 from __future__ import annotations
 
@@ -134,6 +133,6 @@ class LinkLatency(Injector):
     """The teleoperation link's delay and jitter change at `at` (params: delay, jitter, s)."""
 
     def start(self, now: float, rig: Rig) -> None:
-        line = rig.servers[self.arm]._line
-        line.impairment = LinkImpairment(**{**line.impairment.model_dump(), **self.spec.params})
+        server = rig.servers[self.arm]
+        server.set_impairment(LinkImpairment(**{**server.impairment.model_dump(), **self.spec.params}))
         self._onset = now
