@@ -56,6 +56,10 @@ class ArmLink:
     sample_ok: bool = False
     present: bool = False  # of the sample judged last, if it is ok
     clutch: bool = False
+    # (master position and rotation bytes, gripper angle; the command they led to) of the last
+    # unassisted servo that ended every event episode: the same sample again asks for exactly
+    # that command (a still hand), so the controller repeats it without solving the IK again
+    settled: tuple[tuple[bytes, bytes, float], ArmCommand] | None = None
 
 
 def integrity_rejects(master) -> int:

@@ -230,10 +230,19 @@ class Controller:
             return
         if not link.mapping.engaged:
             link.mapping.engage(state_m.position, state_m.rotation, self._pose(link))
-        target = link.mapping.target(state_m.position, state_m.rotation)
+            link.settled = None
         if assist is not None:
+            target = link.mapping.target(state_m.position, state_m.rotation)
             target = assist.target(now, link.arm, target, psm.measured_cp().T, state_m, autonomy=autonomy)
-        self._servo(now, period, link, target, state_m.gripper_angle)
+            self._servo(now, period, link, target, state_m.gripper_angle)
+            return
+        key = (state_m.position.tobytes(), state_m.rotation.tobytes(), state_m.gripper_angle)
+        settled = link.settled
+        if settled is not None and settled[0] == key and settled[1] is link.command:
+            self._hold(link)  # what the full path would send again, bit for bit
+            return
+        self._servo(now, period, link, link.mapping.target(state_m.position, state_m.rotation), state_m.gripper_angle)
+        link.settled = None if self._episode[link.arm] else (key, link.command)
 
     def _pose(self, link: ArmLink) -> np.ndarray:
         """The tool pose of the last setpoint (cached: it is asked for every tick of a hold)."""
