@@ -1,9 +1,8 @@
 """The hypothesis state machine over the whole controller (harness/fuzzing/controller_machine.py).
 
-CI runs 200 examples of up to 20 rules (about 25 s); `ciac-harness fuzz controller
+CI runs 300 examples of up to 20 rules (about 20 s); `ciac-harness fuzz controller
 --examples N` runs more. The machine judges the setpoints that really went on the bus.
-Below it, two faults the machine found, each on its own: the machine steps around them
-(see its comments) so that it keeps looking for everything else.
+Below it, two supervisor faults the machine found (fixed in 210faf0), each on its own.
 """
 from __future__ import annotations
 
@@ -16,20 +15,17 @@ from controller.rate_limit import RateLimiter
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ARM, ControllerBed
-from harness.fuzzing.controller_machine import (
-    VELOCITY_BOUND,
-    ControllerMachine,
-    run_controller_fuzz,
-)
+from harness.fuzzing.controller_machine import ControllerMachine, run_controller_fuzz
+from harness.fuzzing.setpoint_judge import VELOCITY_BOUND
 from harness.rig import aim_joints
 
-EXAMPLES, STEPS = 200, 20
+EXAMPLES, STEPS = 300, 20
 
 
-def test_no_falsified_invariant_in_200_runs_over_the_whole_controller():
+def test_no_falsified_invariant_in_300_runs_over_the_whole_controller():
     report = run_controller_fuzz(EXAMPLES, STEPS)
     assert report.failures == [], "\n\n".join(report.failures)
-    assert report.runs >= EXAMPLES and report.ticks > 30_000
+    assert report.runs >= EXAMPLES and report.ticks > 25_000
     assert report.setpoints > 5000 and report.moving > 1000  # the arm really moved, and was judged
     for state in SupervisorState:
         assert report.states[state.value] > 50, state  # every supervisor state was visited
@@ -66,9 +62,9 @@ def test_the_machine_without_faults_engages_and_follows_the_hand():
 
 
 def test_a_can_error_frame_read_on_the_first_tick_faults_the_arm():
-    """Found by the machine: the supervisor takes its first tick's bus-error count as the
-    baseline, so an error frame read on that tick never faults the arm, and it enables
-    and moves. Minimal example: one error frame on the bus before the first update."""
+    """Found by the machine: the supervisor took its first tick's bus-error count as the
+    baseline, so an error frame read on that tick never faulted the arm, and it enabled
+    and moved. Minimal example: one error frame on the bus before the first update."""
     bed, setpoints = _bed()
     try:
         bed.psm.error_frame(0x04)
@@ -81,10 +77,10 @@ def test_a_can_error_frame_read_on_the_first_tick_faults_the_arm():
 
 
 def test_a_fault_frame_while_disabled_faults_the_arm_until_reset():
-    """Found by the machine: safety.py's table says a PSM FAULT frame faults the arm in any
-    state but FAULT; `_fault_reason` skips it while DISABLED. The PSM faults in the window
-    between ENABLE and its ENABLED heartbeat, then power-cycles; the controller's next
-    ENABLE clears the client's fault and the arm moves with nobody having reset anything."""
+    """Found by the machine: safety.py's table said a PSM FAULT frame faults the arm in any
+    state but FAULT, but `_fault_reason` skipped it while DISABLED. The PSM faults in the
+    window between ENABLE and its ENABLED heartbeat, then power-cycles; the controller's
+    next ENABLE cleared the client's fault and the arm moved with nobody having reset it."""
     bed, setpoints = _bed()
     try:
         _run(bed, 1, setpoints)  # the controller sends ENABLE; the PSM enables, its heartbeat is due in 10 ms

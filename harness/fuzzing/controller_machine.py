@@ -9,23 +9,12 @@ heartbeats, heartbeats reporting BOOT, DISABLED or FAULT, FAULT frames, CAN erro
 frames, a lost joint feedback, a joint pushed off its setpoint, the operator's reset,
 and clock steps up to seconds (a stalled loop).
 
-Invariants, checked on every SETPOINT frame that really went on the bus:
-- every value finite, the joints within `JOINT_LIMITS`, the jaw within `JAW_LIMITS`;
-- each joint within `VELOCITY_BOUND * min(period, 2 ms)` of the previous setpoint;
-- no motion (a setpoint differing from the previous) while the supervisor is DISABLED,
-  HOMING's neighbours ALIGNING and HOLD, or FAULT; and no setpoint at all in FAULT;
-- from the ground truth of what was injected, independent of the supervisor's labels: no
-  motion while the newest valid master sample is older than the watchdog, clutched or
-  absent; no setpoint at all after a FAULT frame, a CAN error frame, or (while the arm
-  was in use) a heartbeat missing past its timeout or reporting anything but ENABLED,
-  until the operator's reset;
-- FAULT, once entered, held until the reset; C-IAC's lambda finite and in [0, 1].
+Every tick's SETPOINT frames, as they really went on the bus, are judged by
+`harness.fuzzing.setpoint_judge.SetpointJudge` (its docstring lists the invariants).
 """
 from __future__ import annotations
 
 import math
-from collections import Counter
-from dataclasses import dataclass, field
 
 import numpy as np
 from hypothesis import strategies as st
@@ -42,25 +31,15 @@ from controller import kinematics
 from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence
-from controller.rate_limit import JAW_VELOCITY_LIMIT, JOINT_VELOCITY_LIMITS
 from controller.safety import SupervisorState
 from controller.surgeme import Surgeme
-from firmware_io.psm_limits import LIMIT_SLACK
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.budget import budget
-from harness.fuzzing.controller_bed import ARM, BusSetpoint, ControllerBed
+from harness.fuzzing.controller_bed import ARM, ControllerBed
+from harness.fuzzing.setpoint_judge import PERIOD, ControllerFuzzReport, SetpointJudge
 from harness.rig import aim_joints
 from harness.scene import Scene
 
-PERIOD = 0.001
-WATCHDOG = 0.030  # the bench default: master samples older than this may not move the arm
-HEARTBEAT_TIMEOUT = 0.100
-#: the velocity bound the controller declares (rad/s, m/s insertion; the jaw last): the dVRK
-#: PSM's joint-trajectory maxima
-VELOCITY_BOUND = (*JOINT_VELOCITY_LIMITS, JAW_VELOCITY_LIMIT)
-MAX_BOUND_DT = 2 * PERIOD  # a stalled loop does not license a larger step
-F32_SLACK = 1e-6  # setpoints cross the bus as float32
-STILL = {"DISABLED", "HOLD", "ALIGNING", "FAULT"}
 SCENE = Scene()
 TASK = CiacConfig(
     entry_points=tuple((0.01 * k, 0.0, 0.0) for k in range(1, 5)),
@@ -69,24 +48,6 @@ TASK = CiacConfig(
 )
 #: ticks of a missing heartbeat or joint state: short ones, and ones around the 100 ms timeouts
 LONG_GAP = st.one_of(st.integers(1, 20), st.integers(95, 115))
-_LIMITS = [*kinematics.JOINT_LIMITS.tolist(), list(kinematics.JAW_LIMITS)]
-
-
-@dataclass
-class ControllerFuzzReport:
-    runs: int = 0
-    ticks: int = 0
-    setpoints: int = 0
-    moving: int = 0
-    rules: Counter = field(default_factory=Counter)
-    states: Counter = field(default_factory=Counter)
-    lam_min: float = math.inf
-    lam_max: float = -math.inf
-    failures: list[str] = field(default_factory=list)
-
-    @property
-    def lambda_range(self) -> str:
-        return "none (C-IAC never stepped)" if self.lam_min > self.lam_max else f"[{self.lam_min:.4g}, {self.lam_max:.4g}]"
 
 
 class Surgemes:
@@ -119,16 +80,7 @@ class ControllerMachine(RuleBasedStateMachine):
         self.rotation = self._aligned()
         self.gripper, self.present, self.clutch, self.streaming = 0.3, True, False, True
         self.pending = b""  # the second half of a frame split across two reads
-        self.last_valid = -math.inf  # when the newest valid master sample was completed
-        self.valid_buttons = (True, False)  # present, clutch of that sample
-        self.previous: tuple[float, ...] | None = None
-        self.in_use = False  # a setpoint went out on the previous tick
-        self.latched: str | None = None  # the injected fault that forbids any setpoint until reset
-        self.faulted = False
-        # One quiet tick first: the supervisor takes its first tick's counters as the baseline, so
-        # an error frame on that very tick goes unseen (tests/test_controller_machine.py shows it
-        # on its own); starting after it lets the machine look for everything else.
-        self._tick()
+        self.judge = SetpointJudge(self.report)
 
     def teardown(self) -> None:
         if hasattr(self, "bed"):
@@ -159,61 +111,20 @@ class ControllerMachine(RuleBasedStateMachine):
         elif self.pending:
             frame, completed, self.pending = self.pending, True, b""
         setpoints = self.bed.tick(period, frame)
-        now, psm = self.bed.clock.now(), self.bed.psm
+        now, judge = self.bed.clock.now(), self.judge
         if completed:
-            self.last_valid, self.valid_buttons = now, (self.present, self.clutch)
-        if self.in_use and self.latched is None:
-            sent_at, reported = psm.last_heartbeat
-            if sent_at == now and reported != "ENABLED":
-                self.latched = f"heartbeat reporting {reported}"
-            elif now - psm.last_heartbeat[0] > HEARTBEAT_TIMEOUT:
-                self.latched = "heartbeat missing"
-        self._check(now, period, setpoints)
+            judge.sample(now, self.present, self.clutch)
+        judge.heartbeat(now, *self.bed.psm.last_heartbeat)
+        record = self.assist.record() if self.assist is not None else None
+        judge.check(now, period, self.bed.controller.state(ARM), setpoints, record["lambda"] if record else None)
 
     def _run(self, ticks: int) -> None:
+        """`ticks` streamed ticks; in FAULT only a few (the latch is checked each tick, and a run
+        spends its budget better on what leads to and from a FAULT than on waiting in it)."""
+        if self.bed.controller.state(ARM) is SupervisorState.FAULT:
+            ticks = min(ticks, 3)
         for _ in range(ticks):
             self._tick()
-
-    # -- the checks ------------------------------------------------------------------
-    def _check(self, now: float, period: float, setpoints: list[BusSetpoint]) -> None:
-        report, state = self.report, self.bed.controller.state(ARM)
-        report.ticks += 1
-        report.states[state.value] += 1
-        if self.faulted:
-            assert state is SupervisorState.FAULT, f"FAULT left without a reset: {state.value} at {now:.3f}"
-        self.faulted = state is SupervisorState.FAULT
-        assert len(setpoints) <= 1, f"{len(setpoints)} setpoints in one tick at {now:.3f}"
-        for sp in setpoints:
-            report.setpoints += 1
-            values = sp.position
-            for i, (v, (lo, hi)) in enumerate(zip(values, _LIMITS)):
-                assert math.isfinite(v) and lo - LIMIT_SLACK <= v <= hi + LIMIT_SLACK, f"joint {i} = {v} at {now:.3f}"
-            assert state is not SupervisorState.FAULT, f"a setpoint in FAULT at {now:.3f}"
-            assert self.latched is None, f"a setpoint after {self.latched} (no reset) at {now:.3f}: {values}"
-            if self.previous is not None:
-                dt = min(period, MAX_BOUND_DT)
-                # the first setpoint after a pause (re-enabled) may instead start where the arm is
-                references = [self.previous] if self.in_use else [self.previous, tuple(sp.measured)]
-                steps = [[abs(v - p) - bound * dt for v, p, bound in zip(values, ref, VELOCITY_BOUND)]
-                         for ref in references]
-                best = min(steps, key=max)
-                i = int(np.argmax(best))
-                assert best[i] <= F32_SLACK, (f"joint {i} stepped {values[i] - references[0][i]:+.6f} from the last "
-                                              f"setpoint in {period * 1e3:.1f} ms (bound {VELOCITY_BOUND[i] * dt:.6f})"
-                                              f" at {now:.3f}")
-                if values != self.previous:
-                    report.moving += 1
-                    assert state.value not in STILL, f"motion in {state.value} at {now:.3f}"
-                    stale = now - self.last_valid > WATCHDOG
-                    present, clutch = self.valid_buttons
-                    assert not stale, f"motion on a master sample {(now - self.last_valid) * 1e3:.1f} ms old at {now:.3f}"
-                    assert present and not clutch, f"motion with present={present} clutch={clutch} at {now:.3f}"
-            self.previous = values
-        self.in_use = bool(setpoints)
-        if self.assist is not None and self.assist.record():
-            lam = self.assist.record()["lambda"]
-            assert math.isfinite(lam) and 0.0 <= lam <= 1.0, f"lambda {lam} at {now:.3f}"
-            report.lam_min, report.lam_max = min(report.lam_min, lam), max(report.lam_max, lam)
 
     def _count(self, name: str) -> None:
         self.report.rules[name] += 1
@@ -319,8 +230,7 @@ class ControllerMachine(RuleBasedStateMachine):
     def reset(self) -> None:
         """The operator acknowledges a fault: the only way out of FAULT."""
         self._count("reset")
-        if self.bed.controller.state(ARM) is SupervisorState.FAULT:  # a reset acknowledges a FAULT only
-            self.latched, self.faulted = None, False
+        self.judge.reset(self.bed.controller.state(ARM) is SupervisorState.FAULT)
         self.bed.controller.reset(ARM, self.bed.clock.now())
         self._run(2)
 
@@ -357,17 +267,14 @@ class ControllerMachine(RuleBasedStateMachine):
     def fault_frame(self, code: str) -> None:
         self._count("fault_frame")
         self.bed.psm.fault(code)
-        if self.bed.controller.state(ARM) is not SupervisorState.DISABLED:
-            # the supervisor ignores a FAULT frame while DISABLED (tests/test_controller_machine.py
-            # shows that on its own); the machine holds it to the rest of the contract
-            self.latched = f"FAULT frame {code}"
+        self.judge.latch(f"FAULT frame {code}")
         self._run(5)
 
     @rule(error_class=st.integers(1, 0x1FF))
     def can_error_frame(self, error_class: int) -> None:
         self._count("can_error_frame")
         self.bed.psm.error_frame(error_class)
-        self.latched = "CAN error frame"
+        self.judge.latch("CAN error frame")
         self._run(5)
 
     @rule(joint=st.integers(0, 5), amount=st.floats(-0.8, 0.8))
