@@ -173,7 +173,8 @@ def read_recording(path: Path) -> Readback:
     messages = []
     if end:
         try:
-            for _schema, channel, message in NonSeekingReader(io.BytesIO(data[:end])).iter_messages(log_time_order=False):
+            reader = NonSeekingReader(io.BytesIO(data[:end]))
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
                 messages.append((channel.topic, message.log_time / 1e9, json.loads(message.data)))
         except EndOfFile:
             if complete:  # a closed file must read to its footer

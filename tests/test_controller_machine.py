@@ -22,8 +22,10 @@ from harness.rig import aim_joints
 EXAMPLES, STEPS = 300, 20
 
 
-def test_no_falsified_invariant_in_300_runs_over_the_whole_controller():
+def test_no_falsified_invariant_in_300_runs_over_the_whole_controller(capsys):
     report = run_controller_fuzz(EXAMPLES, STEPS)
+    with capsys.disabled():
+        print(f"\n{report.summary()}")
     assert report.failures == [], "\n\n".join(report.failures)
     assert report.runs >= EXAMPLES and report.ticks > 25_000
     assert report.setpoints > 5000 and report.moving > 1000  # the arm really moved, and was judged

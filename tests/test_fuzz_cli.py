@@ -23,8 +23,10 @@ def main(argv: list[str]) -> int:
 
 
 @pytest.mark.parametrize("key", [None, bytes(range(32))], ids=["plain", "authenticated"])
-def test_field_mutations_are_rejected_for_their_field_and_only_intact_frames_come_out(key):
+def test_field_mutations_are_rejected_for_their_field_and_only_intact_frames_come_out(key, capsys):
     report = run_sigma7_fuzz(30_000, seed=3, key=key)
+    with capsys.disabled():
+        print(f"\n{report.summary()}")
     assert report.ok, report.examples
     assert report.accepted == report.mutations["intact"] > 1500
     for reason, count in report.expected.items():
@@ -41,5 +43,5 @@ def test_cli_runs_the_frame_fuzzers_and_prints_their_counts(capsys):
     assert main(["fuzz", "bus", "--frames", "3000", "--seed", "1"]) == 0
     out = capsys.readouterr().out
     assert "sigma7 plain: 3000 frames" in out and "sigma7 authenticated: 3000 frames" in out
-    assert "bus: 3000 frames" in out and "client rejected: " in out and "bad_length" in out
+    assert "bus PSM1: 3000 frames" in out and "bus PSM2: 3000 frames" in out and "client rejected: " in out and "bad_length" in out
     assert "violations: none" in out

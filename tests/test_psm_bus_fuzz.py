@@ -10,7 +10,8 @@ import can
 import pytest
 
 from firmware_io.psm_codec import PsmCodec
-from harness.fuzzing.bus import FrameSource, reference_decode, run_bus_fuzz
+from harness.fuzzing.bus import FrameSource, run_bus_fuzz
+from harness.fuzzing.bus_reference import reference_decode
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +19,9 @@ def report():
     return run_bus_fuzz(100_000, seed=0)  # one run shared by the tests below (about 5 s)
 
 
-def test_100k_frames_decode_as_the_reference_says_with_no_exception_and_nothing_non_finite(report):
+def test_100k_frames_decode_as_the_reference_says_with_no_exception_and_nothing_non_finite(report, capsys):
+    with capsys.disabled():
+        print(f"\n{report.summary()}")
     assert report.frames == 100_000 and report.frames - report.mutations["intact"] > 90_000
     assert report.violations["exception"] == 0
     assert report.violations["decode_mismatch"] == 0, report.examples

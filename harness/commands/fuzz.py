@@ -63,20 +63,23 @@ def _sigma7(args: argparse.Namespace) -> int:
 def _bus(args: argparse.Namespace) -> int:
     from harness.fuzzing.bus import run_bus_fuzz
 
-    report = run_bus_fuzz(args.frames, args.seed)
-    mutated = report.frames - report.mutations["intact"]
-    print(f"bus: {report.frames} frames ({mutated} mutated) through PsmCodec.decode, and over a virtual bus "
-          f"through PsmClient.poll in {report.client_polls} polls")
-    print(f"  mutations: {_counts(report.mutations)}")
-    print(f"  decode outcomes: {_counts(report.outcomes)}")
-    print(f"  client rejected: {_counts(report.client_rejected)}; bus errors {report.client_bus_errors}; "
-          f"fresh states {report.client_states}")
-    print(f"  error frames PsmCodec.decode alone reads as data: {report.error_frames_decoded_as_data} "
-          "(the client drops error frames before decoding)")
-    print(f"  violations: {_counts(report.violations)}")
-    for line in report.examples:
-        print(f"    {line}")
-    return sum(report.violations.values())
+    found = 0
+    for arm in (1, 2):
+        report = run_bus_fuzz(args.frames, args.seed + arm - 1, arm)
+        mutated = report.frames - report.mutations["intact"]
+        print(f"bus PSM{arm}: {report.frames} frames ({mutated} mutated) through PsmCodec.decode, and over a "
+              f"virtual bus through PsmClient.poll in {report.client_polls} polls")
+        print(f"  mutations: {_counts(report.mutations)}")
+        print(f"  decode outcomes: {_counts(report.outcomes)}")
+        print(f"  client rejected: {_counts(report.client_rejected)}; bus errors {report.client_bus_errors}; "
+              f"fresh states {report.client_states}")
+        print(f"  error frames PsmCodec.decode alone reads as data: {report.error_frames_decoded_as_data} "
+              "(the client drops error frames before decoding)")
+        print(f"  violations: {_counts(report.violations)}")
+        for line in report.examples:
+            print(f"    {line}")
+        found += sum(report.violations.values())
+    return found
 
 
 def _controller(args: argparse.Namespace) -> int:

@@ -2,10 +2,10 @@
 
 Frames are drawn around both arms' ids: intact frames of every kind from the codec's
 own encoders, bit flips of them, random bytes at a real id, wrong lengths and
-truncations, NaN/inf payloads, out-of-range enums, replayed frames, random and extended ids, remote
-frames and (client path) CAN error frames. Each frame's expected outcome comes from
-`reference_decode`, an oracle written from psm.dbc's layout with `struct` alone (no
-cantools), so a decoder that let a corrupted frame through, dropped a good one or
+truncations, NaN/inf payloads, out-of-range enums, replayed frames, random and
+extended ids, remote frames and (client path) CAN error frames. Each frame's expected outcome comes from
+`bus_reference.reference_decode`, an oracle written from psm.dbc's layout with `struct`
+alone (no codec), so a decoder that let a corrupted frame through, dropped a good one or
 misread a value disagrees with it and the disagreement is reported.
 
 The client half sends the same kind of traffic over a python-can virtual bus in
@@ -28,62 +28,21 @@ import can
 
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_bus import PsmClient, PsmNotReady
-from firmware_io.psm_codec import BUS_JOINTS, PsmCodec
+from firmware_io.psm_codec import PsmCodec
+from harness.fuzzing.bus_reference import (
+    COMMANDS,
+    FAULT_CODES,
+    ROBOT_STATES,
+    ClientModel,
+    as_tuple,
+    reference_decode,
+)
 
-#: frame-id offset within an arm's 0x100 block -> (kind, data length), as psm.dbc has them
-LAYOUT: dict[int, tuple[str, int]] = {
-    0x00: ("CommandFrame", 8),
-    0x01: ("FaultFrame", 8),
-    0x10: ("SetpointFrame", 32),
-    0x20: ("StateFrame", 64),
-    0x30: ("HeartbeatFrame", 8),
-}
-ROBOT_STATES = ("BOOT", "DISABLED", "ENABLED", "FAULT")
-COMMANDS = {1: "ENABLE", 2: "DISABLE", 3: "ESTOP"}
-FAULT_CODES = {1: "TRACKING_ERROR", 2: "JOINT_LIMIT", 3: "WATCHDOG", 4: "POWER", 5: "BAD_SETPOINT", 6: "ESTOP"}
 MUTATIONS = ("intact", "bit_flip", "random_bytes", "wrong_length", "truncate", "non_finite", "bad_enum",
              "random_id", "extended_id", "remote", "other_arm", "replay", "error_frame")
 _F32 = struct.Struct("<f")
 _NON_FINITE = (math.nan, math.inf, -math.inf)
 _MAX_REPORTED = 20  # violations kept in full; the rest are only counted
-
-
-def reference_decode(arm: int, msg: can.Message) -> tuple[Any, ...] | str | None:
-    """What decoding `msg` must give, from the byte layout alone: a tuple (kind, fields...),
-    None for another arm's (known) frame, or the reject reason."""
-    block, offset = divmod(msg.arbitration_id, 0x100)
-    known = block in (1, 2) and offset in LAYOUT and not msg.is_extended_id
-    if not known or block != arm:
-        return None if known else "unknown_id"
-    if msg.is_remote_frame:
-        return "remote_frame"
-    kind, length = LAYOUT[offset]
-    data = bytes(msg.data)
-    if len(data) != length:
-        return "bad_length"
-    if kind in ("StateFrame", "SetpointFrame"):
-        count = 14 if kind == "StateFrame" else 7
-        values = struct.unpack_from(f"<H{count}f", data)
-        if not all(map(math.isfinite, values[1:])):
-            return "non_finite"
-        if kind == "SetpointFrame":
-            return kind, values[0], values[1:]
-        return kind, values[0], values[1:8], values[8:15]
-    if kind == "HeartbeatFrame":
-        return "bad_enum" if data[1] >= len(ROBOT_STATES) else (kind, data[0], ROBOT_STATES[data[1]])
-    if kind == "CommandFrame":
-        sequence = struct.unpack_from("<H", data)[0]
-        return "bad_enum" if data[2] not in COMMANDS else (kind, sequence, COMMANDS[data[2]])
-    value = _F32.unpack_from(data, 2)[0]
-    return (kind, FAULT_CODES.get(data[0], f"UNKNOWN_{data[0]}"), data[1] if data[1] < len(BUS_JOINTS) else None,
-            value if math.isfinite(value) else None)
-
-
-def as_tuple(frame: Any) -> tuple[Any, ...] | str | None:
-    """A decoded frame in `reference_decode`'s form (reasons and None pass through)."""
-    if frame is None or isinstance(frame, str):
-        return frame
-    return (type(frame).__name__, *frame)
 
 
 class FrameSource:
@@ -110,7 +69,8 @@ class FrameSource:
         if kind == "heartbeat":
             return codec.heartbeat(seq, rng.choice(ROBOT_STATES))
         if kind == "fault":
-            return codec.fault(rng.choice(tuple(FAULT_CODES.values())), rng.choice((None, *range(7))), rng.uniform(-5, 5))
+            code, joint = rng.choice(tuple(FAULT_CODES.values())), rng.choice((None, *range(7)))
+            return codec.fault(code, joint, rng.uniform(-5, 5))
         if kind == "setpoint":
             return codec.setpoint(seq, self._values(7))
         return codec.command(seq, rng.choice(tuple(COMMANDS.values())))
@@ -175,51 +135,18 @@ class BusFuzzReport:
     def ok(self) -> bool:
         return not +self.violations
 
+    def summary(self) -> str:
+        """One line of counts (what CI prints)."""
+        rejects = sum(n for k, n in self.client_rejected.items())
+        return (f"bus fuzz: {self.frames} frames ({self.frames - self.mutations['intact']} mutated), "
+                f"{self.client_polls} polls; client rejects {rejects} in {len(+self.client_rejected)} reasons, "
+                f"{self.client_bus_errors} error frames, {self.client_states} fresh states; "
+                f"violations {sum(self.violations.values())}")
+
     def violation(self, kind: str, text: str) -> None:
         self.violations[kind] += 1
         if len(self.examples) < _MAX_REPORTED:
             self.examples.append(f"{kind}: {text}")
-
-
-class ClientModel:
-    """What `PsmClient` must hold after a sequence of frames, by its documented rules."""
-
-    def __init__(self, arm: int) -> None:
-        self.arm = arm
-        self.rejected: Counter[str] = Counter()
-        self.bus_errors = 0
-        self.state: tuple[Any, ...] | None = None
-        self.state_time = -math.inf
-        self.counter: int | None = None
-        self.robot_state: str | None = None
-        self.heartbeat_time = -math.inf
-        self.fault: tuple[Any, ...] | None = None
-
-    def feed(self, msg: can.Message, now: float) -> None:
-        if msg.is_error_frame:
-            self.bus_errors += 1
-            return
-        out = reference_decode(self.arm, msg)
-        if out is None:
-            return
-        if isinstance(out, str):
-            self.rejected[out] += 1
-        elif out[0] == "StateFrame":
-            if self.state is not None and not 0 < (out[1] - self.state[1]) % 65536 < 32768:
-                self.rejected["stale_sequence"] += 1
-            else:
-                self.state, self.state_time = out, now
-        elif out[0] == "HeartbeatFrame":
-            if out[1] == self.counter and out[2] == self.robot_state:
-                self.rejected["stale_heartbeat"] += 1
-                return
-            if out[2] == "BOOT":
-                self.state = None
-            self.counter, self.robot_state, self.heartbeat_time = out[1], out[2], now
-        elif out[0] == "FaultFrame":
-            self.fault, self.robot_state = out[1:], "FAULT"
-        else:
-            self.rejected["unexpected_frame"] += 1
 
 
 def _check_client(report: BusFuzzReport, client: PsmClient, model: ClientModel, where: str) -> None:

@@ -59,9 +59,17 @@ class ControllerFuzzReport:
     lam_max: float = -math.inf
     failures: list[str] = field(default_factory=list)
 
+    def summary(self) -> str:
+        """One line of counts (what CI prints)."""
+        return (f"controller machine: {self.runs} runs, {self.ticks} ticks, {self.setpoints} setpoints judged "
+                f"({self.moving} moving), {len(self.rules)} rules, states {dict(sorted(self.states.items()))}, "
+                f"lambda {self.lambda_range}; failures {len(self.failures)}")
+
     @property
     def lambda_range(self) -> str:
-        return "none (C-IAC never stepped)" if self.lam_min > self.lam_max else f"[{self.lam_min:.4g}, {self.lam_max:.4g}]"
+        if self.lam_min > self.lam_max:
+            return "none (C-IAC never stepped)"
+        return f"[{self.lam_min:.4g}, {self.lam_max:.4g}]"
 
 
 class SetpointJudge:

@@ -4,13 +4,13 @@ Independent of tests/test_sigma7_fuzz.py (which flips bits, truncates and insert
 garbage): here each mutation targets one field of a frame and re-seals it with a
 valid CRC (and, under a key, a valid HMAC tag unless the tag is the target), so the
 decoder must reject it on that field alone, and the count of each reason is known in
-advance (exactly, or as a lower bound for the framing reasons, see FRAMING): wrong magic, version, type or length field, a bad CRC, a forged
-tag, NaN/inf in the payload or the timestamp, bent rotations, undefined buttons,
-duplicate and replayed sequences, stale timestamps, garbage between frames; and,
-without a known reason, bit flips anywhere and frames cut short. The
-stream is fed in random chunk sizes (down to one byte), plain and authenticated.
-The frames that survived intact, and only those, must come out in order, each with
-finite fields and an orthonormal rotation.
+advance (exactly, or as a lower bound for the framing reasons, see FRAMING): a wrong
+version, type or length field, a bad CRC, a forged tag, NaN/inf in the payload or
+the timestamp, bent rotations, undefined buttons, duplicate and replayed sequences,
+stale timestamps, garbage between frames; and, without a known reason, bit flips
+anywhere and frames cut short. The stream is fed in random chunk sizes (down to one
+byte), plain and authenticated. The frames that survived intact, and only those, must
+come out in order, each with finite fields and an orthonormal rotation.
 """
 from __future__ import annotations
 
@@ -75,6 +75,12 @@ class Sigma7FuzzReport:
     @property
     def ok(self) -> bool:
         return not +self.violations
+
+    def summary(self) -> str:
+        """One line of counts (what CI prints)."""
+        return (f"sigma7 field fuzz: {self.frames} frames ({self.frames - self.mutations['intact']} mutated) "
+                f"in {self.feeds} feeds; accepted {self.accepted}, rejected {sum(self.rejected.values())} in "
+                f"{len(+self.rejected)} reasons; violations {sum(self.violations.values())}")
 
     def violation(self, kind: str, text: str) -> None:
         self.violations[kind] += 1
