@@ -80,16 +80,21 @@ def test_needle_passage_and_handoff_between_the_jaws(world):
     needle.update(0.2, {1: psm1_at(world.push_angle), 2: park2}, jaws)
     assert needle.emerged and abs(needle.exit_point[0] - throw.exit[0]) < 1e-6
     tip = needle.tip_world()
-    # PSM2 closes on the tip 2 mm away: grasped, but PSM1's CHENA still holds it
+    # the CHENA opens: the tissue holds the needle where it is, whatever PSM1 does next
+    needle.update(0.3, {1: psm1_at(world.push_angle), 2: park2}, {1: 0.6, 2: 0.6})
+    assert needle.holder == 0 and np.allclose(needle.tip_world(), tip)
+    needle.update(0.35, {1: psm1_at(0.0), 2: park2}, {1: 0.6, 2: 0.6})
+    assert np.allclose(needle.tip_world(), tip)
+    # PSM2 closes 6 mm from the tip: nothing; 2 mm from it: PSM2 has the needle
+    needle.update(0.38, {1: psm1_at(0.0), 2: _pose(np.eye(3), tip + np.array([0.0, 0.006, 0.0]))}, {1: 0.6, 2: 0.0})
+    assert needle.holder == 0
     at_tip = _pose(np.eye(3), tip + np.array([0.0, 0.002, 0.0]))
-    needle.update(0.3, {1: psm1_at(world.push_angle), 2: at_tip}, {1: 0.0, 2: 0.0})
-    assert needle.holder == 1 and needle.events[-1].kind == "grasped"
-    needle.update(0.4, {1: psm1_at(world.push_angle), 2: at_tip}, {1: 0.6, 2: 0.0})
+    needle.update(0.4, {1: psm1_at(0.0), 2: at_tip}, {1: 0.6, 2: 0.0})
     assert needle.holder == 2
     # the needle now follows PSM2's jaw; drawn 30 mm up it is out of the tissue
     lifted = at_tip.copy()
     lifted[:3, 3] += np.array([0.0, 0.01, 0.03])
-    needle.update(0.5, {1: psm1_at(world.push_angle), 2: lifted}, {1: 0.6, 2: 0.0})
+    needle.update(0.5, {1: psm1_at(0.0), 2: lifted}, {1: 0.6, 2: 0.0})
     assert np.allclose(needle.tip_world(), tip + np.array([0.0, 0.01, 0.03]), atol=1e-9)
     assert needle.extracted
     # hand-off: PSM1 closes 10 mm away: nothing; closes at the grasp point, PSM2 opens: the CHENA has it
@@ -103,7 +108,8 @@ def test_needle_passage_and_handoff_between_the_jaws(world):
     assert needle.holder == 1 and needle.events[-1].kind == "handed_off"
     assert np.allclose(needle.T_world_needle, near)  # seated in the CHENA's fixed pose
     kinds = [e.kind for e in needle.events]
-    assert kinds == ["inserted", "emerged", "grasped", "released", "extracted", "grasped", "handed_off"]
+    assert kinds == ["inserted", "emerged", "left_in_tissue", "grasped", "taken", "extracted", "grasped",
+                     "handed_off"]
 
 
 def test_a_stab_away_from_the_mark_is_not_the_passage(world):

@@ -8,9 +8,14 @@ showed a display-delay ago, seen with noise that is larger in depth and for tilt
 the image plane, is compared with the gesture's aim; a submovement follows after the
 reaction time if it looks off, the gesture ends once it looks right for the dwell time.
 One decision at a time serves both hands (a correction of the holding hand delays the
-working one). With `pedal` the operator holds the orientation pedal in Positioning and
-Push (C-IAC's needle-plane alignment); the operator model does not otherwise know which
-controller runs. `surgeme` is the ground truth of the current tick.
+working one). The holding right hand is kept steady above the tissue: its drift across
+the wound and in height is corrected, sliding along the wound is not.
+
+`assisted` is an operator trained with C-IAC (the paper's participants trained eight
+sessions on the system): it holds the orientation pedal in Positioning and Push (C-IAC's
+needle-plane alignment) and, since Positioning holds the height at the touching height,
+goes straight for the entry mark instead of hovering above it first. Nothing else in the
+model depends on the controller. `surgeme` is the ground truth of the current tick.
 """
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ from controller.surgeme import Surgeme
 from harness.operators.min_jerk import fitts_duration
 from harness.operators.skill import SutureSkill
 from harness.suture.hand import Hand, rotation_between
-from harness.suture.world import SutureWorld
+from harness.suture.world import PRESS, SutureWorld
 
 OPEN, CLOSED = 0.6, 0.0  # gripper angles, rad
 PULL_DIRECTION = np.array([0.0, 0.5, math.sqrt(0.75)])  # task frame: up and across the wound
@@ -50,8 +55,8 @@ class SutureOperator:
 
     def __init__(self, skill: SutureSkill, world: SutureWorld, R_world_hand: np.ndarray, R_world_view: np.ndarray,
                  scale: float, throws: int, seed: int, hand_rotations: dict[int, np.ndarray],
-                 pedal: bool = False) -> None:
-        self.skill, self.world, self.pedal = skill, world, pedal
+                 assisted: bool = False) -> None:
+        self.skill, self.world, self.assisted = skill, world, assisted
         self.R_world_view = np.asarray(R_world_view, dtype=float)
         self._up = world.T_world_task[:3, 2].copy()
         self.rng = np.random.default_rng(seed)
@@ -95,7 +100,7 @@ class SutureOperator:
         self._hold_point: np.ndarray | None = None
         pause = self.rng.exponential(s.hesitation_mean) if self.rng.random() < s.hesitation_probability else 0.0
         self._next_decision = max(self._next_decision, now + pause)
-        self.hands[1].pedal = self.pedal and self.stage in ("position", "push")
+        self.hands[1].pedal = self.assisted and self.stage in ("position", "push")
 
     def _advance(self, now: float) -> None:
         self.step += 1
@@ -173,20 +178,24 @@ class SutureOperator:
         return now >= self._dwell_until
 
     def _hold(self, now: float, view: View) -> None:
-        """Keep the right tool where it was when the gesture began (corrections of drift)."""
+        """Keep the right tool steady above the tissue: correct its drift across the wound or
+        down toward the tissue; sliding along the wound or rising away from it does no harm."""
         tip = view.T_world_tool[1][:3, 3]
         if self._hold_point is None:
             self._hold_point = tip.copy()
             return
         if self._free(now, 1):
             error = self._hold_point - self._seen_point("tool1", now, tip, self._hold_point)
+            along = self.world.T_world_task[:3, 0]
+            error = error - (error @ along) * along
+            if error @ self._up < 0.0:
+                error = error - (error @ self._up) * self._up
             if np.linalg.norm(error) > self.skill.hold_tolerance:
                 self._reach(now, 1, error)
 
-    def _leak(self, now: float, displacement_world: np.ndarray) -> None:
-        """Bimanual coupling: part of a left-hand movement appears in the right hand."""
-        hand = self.hands[1]
-        hand.drift = hand.drift + self.skill.coupling * (hand.R_hand_world @ displacement_world) / hand.scale
+    def _leak(self) -> None:
+        """Bimanual coupling: part of the left hand's new submovement appears in the right hand."""
+        self.hands[1].leak(self.hands[2].motion, self.skill.coupling)
 
     # -- the gestures ---------------------------------------------------------------------------
     def _position(self, now: float, view: View) -> None:
@@ -198,8 +207,10 @@ class SutureOperator:
         s = self.skill
         throw = self.world.throws[self.throw - 1]
         entry = self.world.to_world(throw.entry)
+        if self.phase == "start" and self.assisted:
+            self.phase = "touch"
         touching = self.phase == "touch"
-        aim = entry - np.array([0.0, 0.0, 0.0005]) if touching else entry + np.array([0.0, 0.0, s.hover])
+        aim = entry - np.array([0.0, 0.0, PRESS]) if touching else entry + np.array([0.0, 0.0, s.hover])
         contact = self._height(view.needle_tip) <= 0.0003
         tip = self._seen_point("needle_tip", now, view.needle_tip, aim, contact=contact)
         axis, angle = rotation_between(self._seen_rotation(now, view.T_world_tool[1][:3, :3]),
@@ -209,7 +220,7 @@ class SutureOperator:
             self._dwell_until = None
             self._reach(now, 1, error if self.phase == "start" else np.zeros(3), first=self.phase == "start",
                         axis=axis, angle=angle)
-            self.phase = "orient"
+            self.phase = "touch" if self.assisted else "orient"
             return
         lateral = error - (error @ self._up) * self._up
         reached = (contact and float(np.linalg.norm(lateral)) <= s.reach.tolerance) if touching else \
@@ -230,11 +241,14 @@ class SutureOperator:
         return float(self._up @ p_world - self._up @ self.world.T_world_task[:3, 3])
 
     def _push(self, now: float, view: View) -> None:
+        """One circular motion about the needle's own axis as the operator sees it (its centre
+        and normal from the perceived tool pose, the axis off by `push_axis_error`), then short
+        further turns until the tip shows on the far side."""
         if not self._free(now, 1):
             return
         s = self.skill
         if self.phase != "start":
-            if self._looks_done(now, view.emerged and self._height(view.needle_tip) > 0.001) or self._tries >= 4:
+            if self._looks_done(now, view.emerged and self._height(view.needle_tip) > 0.001):
                 self._advance(now)
                 return
             if self._dwell_until is not None:
@@ -248,12 +262,14 @@ class SutureOperator:
         self.hands[1].move(now, angle / s.push_rate, np.zeros(3), axis, angle, grasp - centre)
         self._ready[1] = now + angle / s.push_rate + s.reach.reaction_time
         self.phase = "pushing"
-        self._tries += 1
 
     def _pull(self, now: float, view: View) -> None:
+        """The CHENA lets go (the needle stays in the tissue), the left jaw takes the emerged tip
+        and draws the needle out along the pull direction; the right tool is kept steady."""
         self._hold(now, view)
         left, tip2 = self.hands[2], view.T_world_tool[2][:3, 3]
         if self.phase == "start":
+            self.hands[1].grip(now, OPEN, self.skill.grip_time)
             left.grip(now, OPEN, self.skill.grip_time)
             self.phase = "reach"
         if self.phase == "reach" and self._free(now, 2):
@@ -266,10 +282,6 @@ class SutureOperator:
                 self._reach(now, 2, error, first=self._tries == 0)
                 self._tries += 1
         elif self.phase == "close" and self._free(now, 2):
-            self.hands[1].grip(now, OPEN, self.skill.grip_time)
-            self._ready[2] = now + self.skill.grip_time + self.skill.reach.reaction_time
-            self.phase = "release"
-        elif self.phase == "release" and self._free(now, 2):
             if view.holder != 2:  # missed: open, aim again
                 left.grip(now, OPEN, self.skill.grip_time)
                 self._ready[2] = now + self.skill.grip_time
@@ -288,7 +300,7 @@ class SutureOperator:
         r = self.skill.reach
         duration = fitts_duration(distance, r.target_width, r.fitts_a, r.fitts_b)
         self.hands[2].move(now, duration, d)
-        self._leak(now, d)
+        self._leak()
         self._ready[2] = now + duration + r.reaction_time
 
     def _thread(self, now: float, view: View) -> None:
@@ -301,43 +313,52 @@ class SutureOperator:
             d = sign * length * (self.world.T_world_task[:3, :3] @ THREAD_DIRECTION)
             duration = fitts_duration(abs(sign) * length, r.target_width, r.fitts_a, r.fitts_b)
             self.hands[2].move(now, duration, d)
-            self._leak(now, d)
+            self._leak()
             self._ready[2] = now + duration + r.reaction_time
             self.phase = "out" if self.phase == "start" else "back"
         else:
             self._advance(now)
 
     def _handoff(self, now: float, view: View) -> None:
+        """The right tool goes to the hand-off spot over the next entry point and waits there,
+        open; the left hand brings the needle's grasp point into its jaw; the CHENA closes on
+        it and the left jaw opens."""
         s = self.skill
         spot = self.world.to_world(self.world.handoff_point(self.throw))
+        tip1 = view.T_world_tool[1][:3, 3]
         if self.phase == "start":
-            self.phase = "bring"
-        if self.phase == "bring" and self._free(now, 2):
-            error = spot - self._seen_point("needle_grasp", now, view.needle_grasp, spot)
-            if np.linalg.norm(error) > 0.003:
+            self.phase, self._placed = "meet", False
+        if self.phase == "meet":
+            if not self._placed and self._free(now, 1):
+                error = spot - self._seen_point("tool1", now, tip1, spot)
+                if np.linalg.norm(error) > s.hold_tolerance:
+                    self._reach(now, 1, error)
+                    return
+                self._placed = True
+            if self._free(now, 2):
+                if self._placed:
+                    error = tip1 - self._seen_point("needle_grasp", now, view.needle_grasp, tip1)
+                    if self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
+                        self.hands[1].grip(now, CLOSED, s.grip_time)
+                        self._ready[1] = now + s.grip_time + s.reach.reaction_time
+                        self.phase = "grasp"
+                        return
+                    if self._dwell_until is not None:
+                        return
+                else:
+                    error = spot - self._seen_point("needle_grasp", now, view.needle_grasp, spot)
+                    if np.linalg.norm(error) <= s.hold_tolerance:
+                        return
                 self._reach(now, 2, error, first=self._tries == 0)
-                self._leak(now, error)
+                self._leak()
                 self._tries += 1
-                return
-            self.phase = "meet"
-        if self.phase == "bring" and self._tries == 0:
-            return
-        if self.phase in ("bring", "meet") and self._free(now, 1):
-            tip1 = view.T_world_tool[1][:3, 3]
-            error = self._seen_point("needle_grasp_rel", now, view.needle_grasp, tip1) - tip1
-            if self.phase == "meet" and self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
-                self.hands[1].grip(now, CLOSED, s.grip_time)
-                self._ready[1] = now + s.grip_time + s.reach.reaction_time
-                self.phase = "grasp"
-            elif self._dwell_until is None:
-                self._reach(now, 1, error)
         elif self.phase == "grasp" and self._free(now, 1):
             if view.holder == 1:
                 self._advance(now)
             elif view.jaw[2] < 0.3:
                 self.hands[2].grip(now, OPEN, s.grip_time)
                 self._ready[1] = now + s.grip_time + s.reach.reaction_time
-            else:  # missed: open the CHENA and aim again
+            else:  # missed: open the CHENA, bring the needle in again
                 self.hands[1].grip(now, OPEN, s.grip_time)
                 self._ready[1] = now + s.grip_time
                 self.phase, self._dwell_until = "meet", None

@@ -82,6 +82,7 @@ class CiacSettings(BaseModel):
     positioning_height: float = 0.004
     handoff_height: float = 0.02
     pull_height: float = 0.01
+    turn_rate: float = Field(0.5, gt=0, description="fastest autonomous turn of the needle-plane alignment, rad/s")
 
 
 class Scenario(BaseModel):

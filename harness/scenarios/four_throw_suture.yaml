@@ -39,6 +39,7 @@ ciac:
   confidence: beta
   beta_window: 30
   pull_height: 0.01
+  turn_rate: 1.5      # rad/s: the alignment must follow the needle's turn in Push (up to ~1 rad/s by hand)
 endoscope:
   enabled: true
   camera: {rate_hz: 30.0}

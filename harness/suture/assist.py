@@ -3,8 +3,9 @@
 The suture's C-IAC differs from the target-reaching wiring (`harness.runner._ciac`) in
 what it is given: the four throws' entry points, the surgeme from the online classifier
 or the operator's ground truth (no experimenter's button), and a Positioning height that
-follows from the needle: the tool-tip height with the needle's tip on the entry point in
-the insertion pose (the paper's "tip touches the insertion point at a fixed height").
+follows from the needle: the tool-tip height with the needle's tip pressing `PRESS` into
+the tissue at the entry point in the insertion pose (the paper's "tip touches the
+insertion point at a fixed height"; the scenario's `ciac.positioning_height` is not used).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from controller.confidence import BetaConfidence, LinearRampConfidence
 from controller.surgeme import Surgeme, SurgemeSource
 from harness.rig import Rig
 from harness.scenarios import Scenario
-from harness.suture.world import SutureWorld
+from harness.suture.world import PRESS, SutureWorld
 
 
 class GroundTruthSurgemes:
@@ -46,13 +47,15 @@ def suture_ciac(scenario: Scenario, world: SutureWorld, rig: Rig, surgemes: Surg
         entry_points=tuple(tuple(float(v) for v in throw.entry) for throw in world.throws),
         workspace_lo=settings.workspace_lo,
         workspace_hi=settings.workspace_hi,
-        positioning_height=float(world.throws[0].grasp[2]),
+        positioning_height=float(world.throws[0].grasp[2]) - PRESS,
         handoff_height=world.task.handoff_height,
         pull_height=settings.pull_height,
         dt=scenario.period,
         L1=settings.L1,
         L2=settings.L2,
         lead=settings.lead,
+        turn_rate=settings.turn_rate,
+        intent_backend="scalar",  # the filterpy estimate to 1e-9 m at a sixth of the cost
         frame_timeout=None if not scenario.endoscope.enabled else 0.1,
         frame_period=1.0 / scenario.endoscope.camera.rate_hz,
     )

@@ -9,8 +9,9 @@ turns the wrist by an angle about an axis, both on one minimum-jerk profile s(t)
 needle's centre in Push, so that the needle rolls along its own arc); without it (l = 0)
 the motion is a plain reach with a wrist correction. Everything is given in the tool's
 world frame and mapped through the operator's visuomotor map `R_world_hand` and the
-teleoperation scale, as a trained operator does. Tremor rides on top; `drift` is motion
-leaked from the other hand (bimanual coupling), folded into the next submovement's start.
+teleoperation scale, as a trained operator does. Tremor rides on top, and part of the
+other hand's submovements leaks in on their own profile (bimanual coupling); both are
+folded into the next submovement's start.
 """
 from __future__ import annotations
 
@@ -75,7 +76,7 @@ class Hand:
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.motion: Motion | None = None
-        self.drift = np.zeros(3)
+        self._leaks: list[list] = []  # [motion of the other hand, fraction, part already folded in]
         self.gripper = gripper
         self._grip: tuple[float, float, float, float] | None = None  # start, duration, from, to
         self.pedal = False
@@ -84,13 +85,28 @@ class Hand:
         return (self.motion is not None and now < self.motion.end) or (self._grip is not None and now < self._grip[0] + self._grip[1])
 
     def _settle(self, now: float) -> None:
-        """Fold the finished part of the current motion and the drift into the rest pose."""
+        """Fold the finished part of the current motion and of the leaks into the rest pose."""
         if self.motion is not None:
             self.position, _, self.rotation, _ = self.motion.at(now)
             if now >= self.motion.end:
                 self.motion = None
-        self.position = self.position + self.drift
-        self.drift = np.zeros(3)
+        self.position = self.position + self._leaked(now, fold=True)
+
+    def leak(self, motion: Motion, fraction: float) -> None:
+        """Bimanual coupling: `fraction` of the other hand's `motion` appears here, on its profile."""
+        self._leaks.append([motion, fraction, np.zeros(3)])
+
+    def _leaked(self, now: float, fold: bool = False) -> np.ndarray:
+        total = np.zeros(3)
+        for leak in self._leaks:
+            motion, fraction, folded = leak
+            part = fraction * (motion.at(now)[0] - motion.p0) - folded
+            total = total + part
+            if fold:
+                leak[2] = folded + part
+        if fold:
+            self._leaks = [leak for leak in self._leaks if now < leak[0].end]
+        return total
 
     def move(self, now: float, duration: float, displacement_world: np.ndarray,
              axis_world: np.ndarray | None = None, angle: float = 0.0, lever_world: np.ndarray | None = None) -> None:
@@ -121,7 +137,7 @@ class Hand:
         return value
 
     def state(self, now: float) -> Sigma7State:
-        """The master's sample at `now`: the motion, the drift and tremor on top."""
+        """The master's sample at `now`: the motion, with leaks and tremor on top."""
         if self.motion is not None:
             position, velocity, rotation, omega = self.motion.at(now)
         else:
@@ -133,7 +149,10 @@ class Hand:
             tremor.append(amplitude * math.sin(angle))
             tremor_rate.append(amplitude * w * ratio * math.cos(angle))
         buttons = Buttons.PRESENCE | (Buttons.ORIENTATION if self.pedal else Buttons(0))
-        return Sigma7State(position=position + self.drift + tremor, rotation=rotation,
+        if self._leaks:
+            position = position + self._leaked(now)
+            velocity = velocity + sum(f * m.at(now)[1] for m, f, _ in self._leaks)
+        return Sigma7State(position=position + tremor, rotation=rotation,
                            linear_velocity=velocity + tremor_rate, angular_velocity=omega,
                            gripper_angle=self.gripper_at(now), gripper_velocity=0.0, buttons=buttons)
 

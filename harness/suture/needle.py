@@ -9,14 +9,16 @@ turns it about +x, from the entry side of the wound to the exit side); the tip s
 pi - beta of arc ahead of the grasp, the back end beta behind it.
 
 State, updated from the ground-truth tool poses and jaw angles (not a pybullet body):
-- held by PSM1 (the CHENA) or PSM2 (the needle driver), rigid in its holder's jaw;
+- held by PSM1 (the CHENA) or PSM2 (the needle driver), rigid in its holder's jaw, or,
+  once inserted, by the tissue alone when the CHENA opens (it then stays where it is);
 - the tip entering the tissue (z < 0 in the task frame) within `entry_radius` of the
   throw's entry mark marks the insertion point (elsewhere it is a stab, recorded), the
   tip rising out of it again at least `entry_radius` away marks the exit point (emerged;
   nearer, the needle was only withdrawn);
-- a closed jaw of the other arm within `grasp_distance` of the tip (emerged) or of the
-  grasp point (free) takes the needle over once the holding jaw opens: the pull-out grasp
-  and the hand-off "when the jaws close near each other";
+- PSM2's jaw closing within `grasp_distance` of the emerged tip takes the needle (from
+  the tissue, or from the CHENA once that opens): the pull-out grasp; PSM1's jaw closing
+  within `grasp_distance` of the drawn needle's grasp point takes it once PSM2's jaw
+  opens: the hand-off "when the jaws close near each other";
 - extracted once every point of the arc is above the tissue again.
 Tissue mechanics (the needle's track resisting a wrong motion) are not modelled.
 """
@@ -30,6 +32,8 @@ import numpy as np
 #: jaw angles (rad) below which a jaw counts as closed, above which as open
 JAW_CLOSED = 0.12
 JAW_OPEN = 0.35
+#: `holder` while the needle sits in the tissue, held by neither jaw
+TISSUE = 0
 #: the tip counts as out of the tissue again this far above the surface (m)
 SURFACE_MARGIN = 0.0005
 
@@ -117,7 +121,8 @@ class Needle:
 
     def update(self, now: float, T_world_tip: dict[int, np.ndarray], jaw: dict[int, float]) -> None:
         """Follow the holder's jaw, then the passage through the tissue, then any transfer."""
-        self.T_world_needle = T_world_tip[self.holder] @ self.T_jaw_needle
+        self.T_world_needle = (self.T_jaw_needle if self.holder == TISSUE
+                               else T_world_tip[self.holder] @ self.T_jaw_needle)
         tip = self.tip_task()
         below = tip[2] < 0.0
         out = tip[2] > SURFACE_MARGIN  # out of the tissue again (hysteresis against tremor at the surface)
@@ -143,28 +148,42 @@ class Needle:
         self._transfer(now, T_world_tip, jaw)
 
     def _transfer(self, now: float, T_world_tip: dict[int, np.ndarray], jaw: dict[int, float]) -> None:
+        if self.holder == TISSUE:  # PSM2 takes it from the tissue by the emerged tip
+            if self.emerged and jaw[2] <= JAW_CLOSED and self._near(T_world_tip[2], self.tip_world()):
+                self.events.append(NeedleEvent(now, "grasped", {"arm": 2}))
+                self._hand_over(now, 2, T_world_tip[2])
+            return
+        if self.holder == 1 and self.inserted and not self.extracted and jaw[1] >= JAW_OPEN:
+            self._hand_over(now, TISSUE, None)  # the CHENA opens: the tissue holds the needle
+            return
         other = 2 if self.holder == 1 else 1
-        # PSM2 takes the emerged tip (pull-out) or the free needle; PSM1's CHENA takes the grasp point
+        # PSM2 takes the emerged tip (pull-out); PSM1's CHENA takes the drawn needle's grasp point
         if other == 2:
             spot, allowed = self.tip_world(), self.emerged
         else:
             spot, allowed = self.grasp_world(), self.extracted
-        near = float(np.linalg.norm(T_world_tip[other][:3, 3] - spot)) <= self.grasp_distance
-        closed = jaw[other] <= JAW_CLOSED
-        if allowed and near and closed and not self._other_closed_near:
+        ready = allowed and jaw[other] <= JAW_CLOSED and self._near(T_world_tip[other], spot)
+        if ready and not self._other_closed_near:
             self.events.append(NeedleEvent(now, "grasped", {"arm": other}))
-        self._other_closed_near = allowed and near and closed
-        if self._other_closed_near and jaw[self.holder] >= JAW_OPEN:
+        self._other_closed_near = ready
+        if ready and jaw[self.holder] >= JAW_OPEN:
             self._hand_over(now, other, T_world_tip[other])
 
-    def _hand_over(self, now: float, to: int, T_world_jaw: np.ndarray) -> None:
+    def _near(self, T_world_jaw: np.ndarray, spot: np.ndarray) -> bool:
+        return float(np.linalg.norm(T_world_jaw[:3, 3] - spot)) <= self.grasp_distance
+
+    def _hand_over(self, now: float, to: int, T_world_jaw: np.ndarray | None) -> None:
         previous, self.holder = self.holder, to
-        if to == 1:  # the CHENA seats the needle in its fixed pose
+        if to == TISSUE:
+            self.T_jaw_needle = self.T_world_needle.copy()  # fixed in the world
+            kind = "left_in_tissue"
+        elif to == 1:  # the CHENA seats the needle in its fixed pose
             self.T_jaw_needle = np.eye(4)
             kind = "handed_off"
         else:
             self.T_jaw_needle = np.linalg.inv(T_world_jaw) @ self.T_world_needle
-            kind = "released"
-        self.T_world_needle = T_world_jaw @ self.T_jaw_needle
+            kind = "taken"
+        if to != TISSUE:
+            self.T_world_needle = T_world_jaw @ self.T_jaw_needle
         self._other_closed_near = False
         self.events.append(NeedleEvent(now, kind, {"from": previous, "to": to}))

@@ -24,7 +24,7 @@ from controller.teleop import R_CAMERA_MASTER
 from controller.tool_motion import ToolMotion
 from harness.emulators.camera_link import LockstepCamera
 from harness.emulators.latency import DelayLine, LinkImpairment
-from harness.operators.skill import skill_level
+from harness.operators.skill import SutureSkill, skill_level
 from harness.operators.suture import SutureOperator, View
 from harness.recording import Recorder
 from harness.rig import ARMS, aim_joints, build_rig
@@ -106,9 +106,14 @@ def _row(hands: dict, T_base_tool: dict[int, np.ndarray], motion: dict[int, Tool
     return row
 
 
-def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", skill: str = "expert",
+def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", skill: str | SutureSkill = "expert",
                out_dir: Path | None = None, model: Path | None = None, throws: int | None = None) -> SutureResult:
-    """Run the suture to completion or to the scenario's time limit; see the module docstring."""
+    """Run the suture to completion or to the scenario's time limit; see the module docstring.
+
+    `skill` names a preset level (or is a `SutureSkill`, reported as "custom"); `model` is a
+    recogniser file (C-IAC then follows the online classifier, and its accuracy is measured
+    for either controller); `throws` runs only the first N throws; with `out_dir` an MCAP
+    recording `run.mcap` is written there (the report itself: `harness.suture.report`)."""
     task = scenario.task
     if not isinstance(task, SutureTask):
         raise ValueError(f"scenario {scenario.name!r} is not a suture (task.kind {task.kind!r})")
@@ -117,7 +122,8 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
     n_throws = len(task.wound_x) if throws is None else throws
     if not 1 <= n_throws <= len(task.wound_x):
         raise ValueError(f"throws must lie in 1..{len(task.wound_x)}, got {throws}")
-    level = skill_level(skill)
+    level = skill if isinstance(skill, SutureSkill) else skill_level(skill)
+    skill_name = "custom" if isinstance(skill, SutureSkill) else skill
     world = SutureWorld(task, scenario.scene)
     scene = scenario.scene
     joints = _start_joints(world, scene, task)
@@ -127,7 +133,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
     try:
         R_world_hand = scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
         operator = SutureOperator(level, world, R_world_hand, scene.T_world_camera[:3, :3], scenario.controller.scale,
-                                  n_throws, seed, aligned_hands(rig, joints), pedal=controller == "ciac")
+                                  n_throws, seed, aligned_hands(rig, joints), assisted=controller == "ciac")
         recogniser = load_recogniser(model) if model is not None else None
         rig.controller.recogniser = recogniser
         source = recogniser if recogniser is not None else GroundTruthSurgemes(operator)
@@ -193,7 +199,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
     timeline = {"time": np.array(times), "truth": np.array(truth, dtype=int),
                 "predicted": np.array(predicted, dtype=int), "lambda": np.array(lambdas)}
     return SutureResult(
-        scenario=scenario.name, controller=controller, skill=skill, seed=seed, completed=operator.done,
+        scenario=scenario.name, controller=controller, skill=skill_name, seed=seed, completed=operator.done,
         throws_completed=completed_throws, total_time_s=end if operator.done else float("nan"),
         throw_times_s=throw_times(operator.transitions, end, completed_throws),
         surgeme_times_s=surgeme_times(operator.transitions, end),

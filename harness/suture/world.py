@@ -18,6 +18,10 @@ from harness.scene import Scene
 from harness.suture.needle import NeedleGeometry
 from harness.suture.task import SutureTask
 
+#: how far the needle tip presses into the tissue when it touches the entry mark (m): the
+#: operator's touch-down aim, and C-IAC's Positioning height is the tool height for it
+PRESS = 0.0005
+
 
 def rotation_x(angle: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
