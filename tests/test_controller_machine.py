@@ -1,7 +1,8 @@
 """The hypothesis state machine over the whole controller (harness/fuzzing/controller_machine.py).
 
-CI runs 300 examples of up to 20 rules (about 20 s); `ciac-harness fuzz controller
---examples N` runs more. The machine judges the setpoints that really went on the bus.
+CI runs 250 examples of up to 20 rules (about 20 s), half of them bimanual; `ciac-harness
+fuzz controller --examples N` runs more. The machine judges the setpoints that really went
+on the bus.
 Below it, two supervisor faults the machine found (fixed in 210faf0), each on its own.
 """
 from __future__ import annotations
@@ -14,15 +15,16 @@ from controller.controller import Controller
 from controller.rate_limit import RateLimiter
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
-from harness.fuzzing.controller_bed import ARM, ControllerBed
+from harness.fuzzing.controller_bed import ControllerBed
 from harness.fuzzing.controller_machine import ControllerMachine, run_controller_fuzz
 from harness.fuzzing.setpoint_judge import VELOCITY_BOUND
 from harness.rig import aim_joints
 
-EXAMPLES, STEPS = 300, 20
+EXAMPLES, STEPS = 250, 20
+ARM = 1
 
 
-def test_no_falsified_invariant_in_300_runs_over_the_whole_controller(capsys):
+def test_no_falsified_invariant_in_250_runs_over_the_whole_controller(capsys):
     report = run_controller_fuzz(EXAMPLES, STEPS)
     with capsys.disabled():
         print(f"\n{report.summary()}")
@@ -37,19 +39,20 @@ def test_no_falsified_invariant_in_300_runs_over_the_whole_controller(capsys):
 
 
 def _bed() -> tuple[ControllerBed, list]:
-    bed = ControllerBed(aim_joints(np.array([0.0, 0.0, -0.12])))
+    bed = ControllerBed({ARM: aim_joints(np.array([0.0, 0.0, -0.12]))})
     return bed, []
 
 
-def _aligned_hand(bed: ControllerBed, now: float) -> bytes:
-    R = bed.link.mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psm.position[:6]))[:3, :3]
-    values = [0.0, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
-    return bed.master.state(now, values, int(Buttons.PRESENCE))
+def _hand(bed: ControllerBed, now: float, x: float = 0.0) -> bytes:
+    """A present hand at (x, 0, 0), aligned with the tool."""
+    R = bed.links[ARM].mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psms[ARM].position[:6]))[:3, :3]
+    values = [x, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
+    return bed.masters[ARM].state(now, values, int(Buttons.PRESENCE))
 
 
 def _run(bed: ControllerBed, ticks: int, setpoints: list) -> None:
     for _ in range(ticks):
-        setpoints += bed.tick(0.001, _aligned_hand(bed, bed.clock.now() + 0.001))
+        setpoints += bed.tick(0.001, {ARM: _hand(bed, bed.clock.now() + 0.001)})[ARM]
 
 
 def test_the_machine_without_faults_engages_and_follows_the_hand():
@@ -58,7 +61,7 @@ def test_the_machine_without_faults_engages_and_follows_the_hand():
     try:
         _run(bed, 50, setpoints)
         assert bed.controller.state(ARM) is SupervisorState.ENABLED and len(setpoints) > 30
-        assert bed.psm.commands[0][1] == "ENABLE" and bed.psm.state == "ENABLED"
+        assert bed.psms[ARM].commands[0][1] == "ENABLE" and bed.psms[ARM].state == "ENABLED"
     finally:
         bed.close()
 
@@ -69,9 +72,9 @@ def test_a_can_error_frame_read_on_the_first_tick_faults_the_arm():
     and moved. Minimal example: one error frame on the bus before the first update."""
     bed, setpoints = _bed()
     try:
-        bed.psm.error_frame(0x04)
+        bed.psms[ARM].error_frame(0x04)
         _run(bed, 60, setpoints)
-        assert bed.link.psm.bus_errors == 1
+        assert bed.links[ARM].psm.bus_errors == 1
         assert bed.controller.state(ARM) is SupervisorState.FAULT, [e.reason for e in bed.controller.safety_events()]
         assert setpoints == []
     finally:
@@ -86,9 +89,9 @@ def test_a_fault_frame_while_disabled_faults_the_arm_until_reset():
     bed, setpoints = _bed()
     try:
         _run(bed, 1, setpoints)  # the controller sends ENABLE; the PSM enables, its heartbeat is due in 10 ms
-        bed.psm.fault("POWER")
+        bed.psms[ARM].fault("POWER")
         _run(bed, 5, setpoints)
-        bed.psm.reboot(bed.clock.now())
+        bed.psms[ARM].reboot(bed.clock.now())
         _run(bed, 200, setpoints)
         assert bed.controller.state(ARM) is SupervisorState.FAULT, [e.reason for e in bed.controller.safety_events()]
         assert setpoints == []
@@ -104,9 +107,7 @@ def test_a_stalled_loop_does_not_license_a_jump(period):
     try:
         _run(bed, 50, setpoints)
         before = setpoints[-1].position
-        R = bed.link.mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psm.position[:6]))[:3, :3]
-        values = [0.2, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
-        after = bed.tick(period, bed.master.state(bed.clock.now() + period, values, int(Buttons.PRESENCE)))
+        after = bed.tick(period, {ARM: _hand(bed, bed.clock.now() + period, x=0.2)})[ARM]
         steps = np.abs(np.subtract(after[0].position, before))
         bound = np.array(VELOCITY_BOUND) * 0.002 + 1e-6
         assert np.all(steps <= bound) and steps.max() > 0.0, steps

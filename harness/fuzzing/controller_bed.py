@@ -1,13 +1,14 @@
 """The production controller on its real links, with devices a fuzzer can script byte by byte.
 
 `ControllerBed` builds the controller exactly as the lab does (`controller.bench.
-build_controller` on a bench file's model): a real `Sigma7Client` connected over TCP on
-127.0.0.1 to `RawMaster`, which writes whatever bytes it is told (valid STATE frames,
+build_controller` on a bench file's model), for one arm or both: a real `Sigma7Client`
+connected over TCP on 127.0.0.1 to `RawMaster`, which writes whatever bytes it is told (valid STATE frames,
 frames with NaN or bent rotations, garbage), and a real `PsmClient` on a python-can
 virtual bus to `ScriptedPsm`, a small firmware that decodes every SETPOINT it receives
 with `PsmCodec`, follows it exactly while ENABLED, and answers with STATE every tick and
 HEARTBEAT every 10 ms, unless told to go silent, reboot, fault or put error frames on
-the bus. It is much cheaper than pybullet, so a state machine can run thousands of
+the bus. `Hand` is what an operator's hand makes a master stream, `Surgemes` what C-IAC
+is told the surgeme is. It is much cheaper than pybullet, so a state machine can run thousands of
 ticks per example; what it checks is what went on the bus, not physics.
 """
 from __future__ import annotations
@@ -17,12 +18,13 @@ import math
 import socket
 import struct
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
 
 from controller.bench import (
+    PAIRS,
     BenchConfig,
     CanBusConfig,
     PsmCanConfig,
@@ -30,14 +32,14 @@ from controller.bench import (
     build_controller,
 )
 from controller.controller import Controller
+from controller.surgeme import Surgeme
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_codec import CommandFrame, PsmCodec, SetpointFrame
-from firmware_io.sigma7_frames import STATE_PAYLOAD, FrameType, encode_frame
+from firmware_io.sigma7_frames import STATE_PAYLOAD, Buttons, FrameType, encode_frame
 from harness.emulate import R_camera_psm
 from harness.emulators.sigma7 import settle
 from harness.scene import Scene
 
-ARM = 1
 _runs = itertools.count()
 
 
@@ -83,8 +85,8 @@ class BusSetpoint:
 class ScriptedPsm:
     """A PSM firmware reduced to its bus behaviour: BOOT, DISABLED, ENABLED, FAULT."""
 
-    def __init__(self, bus: can.BusABC, q: np.ndarray, jaw: float, boot_time: float = 0.02) -> None:
-        self.bus, self.codec = bus, PsmCodec(ARM)
+    def __init__(self, bus: can.BusABC, arm: int, q: np.ndarray, jaw: float, boot_time: float = 0.02) -> None:
+        self.bus, self.codec = bus, PsmCodec(arm)
         self.state = "DISABLED"
         self.position = [*np.asarray(q, dtype=float).tolist(), float(jaw)]
         self.boot_time, self._boot_until = boot_time, -math.inf
@@ -148,43 +150,83 @@ class ScriptedPsm:
         self.offset[joint] += amount
 
 
-class ControllerBed:
-    """RawMaster + ScriptedPsm + the controller `build_controller` makes of a bench naming them."""
+class Surgemes:
+    """The surgeme source C-IAC reads: whatever the last rule set."""
 
-    def __init__(self, q: np.ndarray, jaw: float = 0.3, scene: Scene = Scene()) -> None:
+    def __init__(self) -> None:
+        self.value: Surgeme | None = None
+
+    def current(self, now: float) -> Surgeme | None:
+        return self.value
+
+
+@dataclass
+class Hand:
+    """One operator hand on one master: what the next streamed sample says."""
+
+    rotation: np.ndarray
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gripper: float = 0.3
+    present: bool = True
+    clutch: bool = False
+    streaming: bool = True
+    pending: bytes = b""  # the second half of a frame split across two reads
+
+    def values(self) -> list[float]:
+        return [*self.position.tolist(), *self.rotation.ravel().tolist(), *self.velocity.tolist(), 0.0, 0.0, 0.0,
+                self.gripper, 0.0]
+
+    def buttons(self) -> int:
+        return int((Buttons.PRESENCE if self.present else 0) | (Buttons.CLUTCH if self.clutch else 0))
+
+
+class ControllerBed:
+    """A RawMaster and a ScriptedPsm per arm, and the controller `build_controller` makes of a
+    bench naming them (one pair, or both as the dVRK pairs them)."""
+
+    def __init__(self, starts: dict[int, np.ndarray], jaw: float = 0.3, scene: Scene = Scene()) -> None:
         self.clock = SimulatedClock()
         self.stack = ExitStack()
+        self.masters: dict[int, RawMaster] = {}
+        self.psms: dict[int, ScriptedPsm] = {}
         try:
-            self.master = RawMaster()
-            self.stack.callback(self.master.close)
-            channel = f"controller-fuzz-{next(_runs)}"
-            device_bus = can.Bus(interface="virtual", channel=channel, fd=True)
-            self.stack.callback(device_bus.shutdown)
-            self.psm = ScriptedPsm(device_bus, q, jaw)
-            host, port = self.master.address
-            bench = BenchConfig(
-                masters={"right": Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port)},
-                psms={"psm1": PsmCanConfig(backend="psm-can",
-                                           bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
-                                           R_camera_psm=R_camera_psm(scene, ARM).tolist())},
-            )
-            self.controller: Controller = build_controller(bench, self.clock, self.stack)
-            self.master.accept()
+            masters, psms = {}, {}
+            run = next(_runs)
+            for arm, q in sorted(starts.items()):
+                side, name = PAIRS[arm]
+                self.masters[arm] = master = RawMaster()
+                self.stack.callback(master.close)
+                channel = f"controller-fuzz-{run}-{name}"
+                device_bus = can.Bus(interface="virtual", channel=channel, fd=True)
+                self.stack.callback(device_bus.shutdown)
+                self.psms[arm] = ScriptedPsm(device_bus, arm, q, jaw)
+                host, port = master.address
+                masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port)
+                psms[name] = PsmCanConfig(backend="psm-can",
+                                          bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
+                                          R_camera_psm=R_camera_psm(scene, arm).tolist())
+            self.controller: Controller = build_controller(BenchConfig(masters=masters, psms=psms), self.clock,
+                                                           self.stack)
+            for master in self.masters.values():
+                master.accept()
         except BaseException:
             self.stack.close()
             raise
-        self.link = self.controller.links[ARM]
-        self.client = self.link.master
+        self.links = self.controller.links
 
-    def tick(self, period: float, frame: bytes | None) -> list[BusSetpoint]:
-        """One lock-step tick of `period` s: master bytes, PSM frames, `update`; the setpoints sent."""
+    def tick(self, period: float, frames: dict[int, bytes | None]) -> dict[int, list[BusSetpoint]]:
+        """One lock-step tick of `period` s: each master's bytes, each PSM's frames, `update`;
+        the setpoints each PSM received."""
         now = self.clock.advance(period)
-        if frame:
-            self.master.send(frame)
-            settle(self.client, self.master)
-        self.psm.publish(now)
+        for arm, frame in frames.items():
+            if frame:
+                self.masters[arm].send(frame)
+                settle(self.links[arm].master, self.masters[arm])
+        for psm in self.psms.values():
+            psm.publish(now)
         self.controller.update(now, period)
-        return self.psm.receive(now)
+        return {arm: psm.receive(now) for arm, psm in self.psms.items()}
 
     def close(self) -> None:
         self.stack.close()

@@ -1,8 +1,9 @@
 """A hypothesis state machine over the whole production controller, judged on the bus.
 
 Each example builds a real `Controller` on real links (`ControllerBed`: a TCP master
-writing raw bytes, a python-can virtual bus to a scripted PSM), optionally with C-IAC
-attached, and drives it with rules: hand motion and jumps, rotations and alignment,
+writing raw bytes and a python-can virtual bus to a scripted PSM per arm), for PSM1
+alone or for both arms, optionally with C-IAC attached to PSM1, and drives it with
+rules (each on a drawn arm): hand motion and jumps, rotations and alignment,
 non-finite fields, bent rotations, undefined buttons, garbage bytes and frames split
 across reads, clutch, presence, a silent master, camera results and surgemes, missing
 heartbeats, heartbeats reporting BOOT, DISABLED or FAULT, FAULT frames, CAN error
@@ -33,9 +34,9 @@ from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence
 from controller.safety import SupervisorState
 from controller.surgeme import Surgeme
-from firmware_io.sigma7_frames import Buttons
+from harness.emulate import PARKED_TIPS
 from harness.fuzzing.budget import budget
-from harness.fuzzing.controller_bed import ARM, ControllerBed
+from harness.fuzzing.controller_bed import ControllerBed, Hand, Surgemes
 from harness.fuzzing.setpoint_judge import PERIOD, ControllerFuzzReport, SetpointJudge
 from harness.rig import aim_joints
 from harness.scene import Scene
@@ -46,82 +47,84 @@ TASK = CiacConfig(
     workspace_lo=(-0.03, -0.04, -0.005), workspace_hi=(0.07, 0.04, 0.05),
     positioning_height=0.004, handoff_height=0.015, pull_height=0.02, intent_backend="scalar",
 )
+#: the arm a rule acts on (PSM1 in a run that has only PSM1)
+ARMS = st.integers(1, 2)
 #: ticks of a missing heartbeat or joint state: short ones, and ones around the 100 ms timeouts
 LONG_GAP = st.one_of(st.integers(1, 20), st.integers(95, 115))
-
-
-class Surgemes:
-    """The surgeme source C-IAC reads: whatever the last rule set."""
-
-    def __init__(self) -> None:
-        self.value: Surgeme | None = None
-
-    def current(self, now: float) -> Surgeme | None:
-        return self.value
 
 
 class ControllerMachine(RuleBasedStateMachine):
     report = ControllerFuzzReport()
 
     @initialize(tip=st.tuples(st.floats(-0.01, 0.04), st.floats(-0.02, 0.02), st.floats(0.005, 0.04)),
-                ciac=st.booleans(), window=st.integers(1, 12))
-    def build(self, tip: tuple, ciac: bool, window: int) -> None:
+                bimanual=st.booleans(), ciac=st.booleans(), window=st.integers(1, 12))
+    def build(self, tip: tuple, bimanual: bool, ciac: bool, window: int) -> None:
         self.report.runs += 1
-        base_tip = np.linalg.inv(SCENE.T_world_psm(ARM)) @ np.append(np.array(tip) + SCENE.T_world_task[:3, 3], 1.0)
-        self.bed = ControllerBed(aim_joints(base_tip[:3]), scene=SCENE)
+        tips = {1: np.array(tip) + SCENE.T_world_task[:3, 3], 2: PARKED_TIPS[2]}
+        self.arms = (1, 2) if bimanual else (1,)
+        starts = {arm: aim_joints((np.linalg.inv(SCENE.T_world_psm(arm)) @ np.append(tips[arm], 1.0))[:3])
+                  for arm in self.arms}
+        self.bed = ControllerBed(starts, scene=SCENE)
         self.assist = None
-        if ciac:
+        if ciac:  # on PSM1, as the runner attaches it
             self.surgemes = Surgemes()
-            T_psm_task = np.linalg.inv(SCENE.T_world_psm(ARM)) @ SCENE.T_world_task
+            T_psm_task = np.linalg.inv(SCENE.T_world_psm(1)) @ SCENE.T_world_task
             blender = CiacBlender(TASK, BetaConfidence(window, 1.0, 1.0, 1.0, 1.0, 1.0))
-            self.assist = CiacAssistance(blender, T_psm_task, self.surgemes, self.bed.link.mapping)
-            self.bed.controller.assistance[ARM] = self.assist
-        self.position, self.velocity = np.zeros(3), np.zeros(3)
-        self.rotation = self._aligned()
-        self.gripper, self.present, self.clutch, self.streaming = 0.3, True, False, True
-        self.pending = b""  # the second half of a frame split across two reads
-        self.judge = SetpointJudge(self.report)
+            self.assist = CiacAssistance(blender, T_psm_task, self.surgemes, self.bed.links[1].mapping)
+            self.bed.controller.assistance[1] = self.assist
+        self.hands = {arm: Hand(self._aligned(arm)) for arm in self.arms}
+        self.judges = {arm: SetpointJudge(self.report) for arm in self.arms}
 
     def teardown(self) -> None:
         if hasattr(self, "bed"):
             self.bed.close()
 
-    # -- the master ------------------------------------------------------------------
-    def _aligned(self) -> np.ndarray:
+    # -- ticking -----------------------------------------------------------------------
+    def _arm(self, arm: int) -> int:
+        """The drawn arm if this run has it, else PSM1."""
+        return arm if arm in self.arms else 1
+
+    def _aligned(self, arm: int) -> np.ndarray:
         """The hand rotation aligned with the tool (A^T R_tool), so teleoperation may engage."""
-        q = self.bed.psm.position[:6]
-        return self.bed.link.mapping.R_psm_master.T @ kinematics.forward(np.array(q))[:3, :3]
+        q = np.array(self.bed.psms[arm].position[:6])
+        return self.bed.links[arm].mapping.R_psm_master.T @ kinematics.forward(q)[:3, :3]
 
-    def _values(self) -> list[float]:
-        return [*self.position.tolist(), *self.rotation.ravel().tolist(), *self.velocity.tolist(), 0.0, 0.0, 0.0,
-                self.gripper, 0.0]
+    def _frame(self, arm: int, values: list[float] | None = None, buttons: int | None = None) -> bytes:
+        """A STATE frame for the next tick: the hand's sample unless values or buttons are given."""
+        hand = self.hands[arm]
+        return self.bed.masters[arm].state(self.bed.clock.now() + PERIOD, values or hand.values(),
+                                           hand.buttons() if buttons is None else buttons)
 
-    def _buttons(self) -> int:
-        return int((Buttons.PRESENCE if self.present else 0) | (Buttons.CLUTCH if self.clutch else 0))
-
-    def _tick(self, period: float = PERIOD, frame: bytes | None = None, valid: bool = True) -> None:
-        """One tick: this tick's master bytes (the streamed sample unless `frame` is given)."""
-        if frame is None and self.streaming:
-            self.position = self.position + self.velocity * period
-            frame = self.bed.master.state(self.bed.clock.now() + period, self._values(), self._buttons())
-        completed = False
-        if frame is not None:
-            frame, completed = self.pending + frame, bool(valid)
-            self.pending = b""
-        elif self.pending:
-            frame, completed, self.pending = self.pending, True, b""
-        setpoints = self.bed.tick(period, frame)
-        now, judge = self.bed.clock.now(), self.judge
-        if completed:
-            judge.sample(now, self.present, self.clutch)
-        judge.heartbeat(now, *self.bed.psm.last_heartbeat)
-        record = self.assist.record() if self.assist is not None else None
-        judge.check(now, period, self.bed.controller.state(ARM), setpoints, record["lambda"] if record else None)
+    def _tick(self, period: float = PERIOD, special: dict[int, tuple[bytes, bool]] | None = None) -> None:
+        """One tick: each master streams its hand's sample unless `special` gives (bytes, valid)."""
+        special = special or {}
+        frames, completed = {}, {}
+        for arm, hand in self.hands.items():
+            frame, valid = special.get(arm, (None, True))
+            if frame is None and hand.streaming:
+                hand.position = hand.position + hand.velocity * period
+                frame = self.bed.masters[arm].state(self.bed.clock.now() + period, hand.values(), hand.buttons())
+            completed[arm] = False
+            if frame is not None:
+                frame, completed[arm], hand.pending = hand.pending + frame, valid, b""
+            elif hand.pending:
+                frame, completed[arm], hand.pending = hand.pending, True, b""
+            frames[arm] = frame
+        setpoints = self.bed.tick(period, frames)
+        now = self.bed.clock.now()
+        for arm, judge in self.judges.items():
+            hand = self.hands[arm]
+            if completed[arm]:
+                judge.sample(now, hand.present, hand.clutch)
+            judge.heartbeat(now, *self.bed.psms[arm].last_heartbeat)
+            record = self.assist.record() if self.assist is not None and arm == 1 else None
+            judge.check(now, period, self.bed.controller.state(arm), setpoints[arm],
+                        record["lambda"] if record else None)
 
     def _run(self, ticks: int) -> None:
-        """`ticks` streamed ticks; in FAULT only a few (the latch is checked each tick, and a run
-        spends its budget better on what leads to and from a FAULT than on waiting in it)."""
-        if self.bed.controller.state(ARM) is SupervisorState.FAULT:
+        """`ticks` streamed ticks; with every arm in FAULT only a few (the latch is checked each
+        tick, and a run spends its budget better on what leads to and from a FAULT)."""
+        if all(self.bed.controller.state(arm) is SupervisorState.FAULT for arm in self.arms):
             ticks = min(ticks, 3)
         for _ in range(ticks):
             self._tick()
@@ -129,87 +132,97 @@ class ControllerMachine(RuleBasedStateMachine):
     def _count(self, name: str) -> None:
         self.report.rules[name] += 1
 
-    # -- rules: the master -------------------------------------------------------------
-    @rule(velocity=st.tuples(*[st.floats(-0.3, 0.3)] * 3), ticks=st.integers(1, 40))
-    def move(self, velocity: tuple, ticks: int) -> None:
+    # -- rules: the masters --------------------------------------------------------------
+    @rule(arm=ARMS, velocity=st.tuples(*[st.floats(-0.3, 0.3)] * 3), ticks=st.integers(1, 40))
+    def move(self, arm: int, velocity: tuple, ticks: int) -> None:
         self._count("move")
-        self.velocity = np.array(velocity)
+        self.hands[self._arm(arm)].velocity = np.array(velocity)
         self._run(ticks)
 
-    @rule(offset=st.tuples(*[st.floats(-0.3, 0.3)] * 3))
-    def jump(self, offset: tuple) -> None:
+    @rule(arm=ARMS, offset=st.tuples(*[st.floats(-0.3, 0.3)] * 3))
+    def jump(self, arm: int, offset: tuple) -> None:
         self._count("jump")
-        self.position = self.position + np.array(offset)
+        hand = self.hands[self._arm(arm)]
+        hand.position = hand.position + np.array(offset)
         self._run(3)
 
-    @rule(rotvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3))
-    def rotate(self, rotvec: tuple) -> None:
+    @rule(arm=ARMS, rotvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3))
+    def rotate(self, arm: int, rotvec: tuple) -> None:
         self._count("rotate")
-        self.rotation = Rotation.from_rotvec(rotvec).as_matrix() @ self.rotation
+        hand = self.hands[self._arm(arm)]
+        hand.rotation = Rotation.from_rotvec(rotvec).as_matrix() @ hand.rotation
         self._run(3)
 
-    @rule(ticks=st.integers(1, 40))
-    def align(self, ticks: int) -> None:
+    @rule(arm=ARMS, ticks=st.integers(1, 40))
+    def align(self, arm: int, ticks: int) -> None:
         self._count("align")
-        self.rotation = self._aligned()
+        arm = self._arm(arm)
+        self.hands[arm].rotation = self._aligned(arm)
         self._run(ticks)
 
-    @rule(angle=st.floats(-2.0, 3.0))
-    def gripper_angle(self, angle: float) -> None:
+    @rule(arm=ARMS, angle=st.floats(-2.0, 3.0))
+    def gripper_angle(self, arm: int, angle: float) -> None:
         self._count("gripper")
-        self.gripper = angle
+        self.hands[self._arm(arm)].gripper = angle
         self._run(2)
 
-    @rule()
-    def toggle_clutch(self) -> None:
+    @rule(arm=ARMS)
+    def toggle_clutch(self, arm: int) -> None:
         self._count("clutch")
-        self.clutch = not self.clutch
+        hand = self.hands[self._arm(arm)]
+        hand.clutch = not hand.clutch
         self._run(2)
 
-    @rule()
-    def toggle_presence(self) -> None:
+    @rule(arm=ARMS)
+    def toggle_presence(self, arm: int) -> None:
         self._count("presence")
-        self.present = not self.present
+        hand = self.hands[self._arm(arm)]
+        hand.present = not hand.present
         self._run(2)
 
-    @rule(ticks=st.integers(1, 60))
-    def silence(self, ticks: int) -> None:
+    @rule(arm=ARMS, ticks=st.integers(1, 60))
+    def silence(self, arm: int, ticks: int) -> None:
         self._count("master_silent")
-        self.streaming = False
+        hand = self.hands[self._arm(arm)]
+        hand.streaming = False
         self._run(ticks)
-        self.streaming = True
+        hand.streaming = True
 
-    @rule(field_=st.integers(0, 19), value=st.sampled_from([math.nan, math.inf, -math.inf]))
-    def non_finite_frame(self, field_: int, value: float) -> None:
+    @rule(arm=ARMS, field_=st.integers(0, 19), value=st.sampled_from([math.nan, math.inf, -math.inf]))
+    def non_finite_frame(self, arm: int, field_: int, value: float) -> None:
         self._count("non_finite_frame")
-        values = self._values()
+        arm = self._arm(arm)
+        values = self.hands[arm].values()
         values[field_] = value
-        self._tick(frame=self.bed.master.state(self.bed.clock.now() + PERIOD, values, self._buttons()), valid=False)
+        self._tick(special={arm: (self._frame(arm, values), False)})
 
-    @rule(entry=st.integers(3, 11), delta=st.sampled_from([1e-4, -0.05, 0.5, 2.0]))
-    def bent_rotation_frame(self, entry: int, delta: float) -> None:
+    @rule(arm=ARMS, entry=st.integers(3, 11), delta=st.sampled_from([1e-4, -0.05, 0.5, 2.0]))
+    def bent_rotation_frame(self, arm: int, entry: int, delta: float) -> None:
         self._count("bent_rotation_frame")
-        values = self._values()
+        arm = self._arm(arm)
+        values = self.hands[arm].values()
         values[entry] += delta
-        self._tick(frame=self.bed.master.state(self.bed.clock.now() + PERIOD, values, self._buttons()), valid=False)
+        self._tick(special={arm: (self._frame(arm, values), False)})
 
-    @rule(buttons=st.integers(16, 2**32 - 1))
-    def bad_buttons_frame(self, buttons: int) -> None:
+    @rule(arm=ARMS, buttons=st.integers(16, 2**32 - 1))
+    def bad_buttons_frame(self, arm: int, buttons: int) -> None:
         self._count("bad_buttons_frame")
-        self._tick(frame=self.bed.master.state(self.bed.clock.now() + PERIOD, self._values(), buttons), valid=False)
+        arm = self._arm(arm)
+        self._tick(special={arm: (self._frame(arm, buttons=buttons), False)})
 
-    @rule(data=st.binary(min_size=1, max_size=400))
-    def garbage(self, data: bytes) -> None:
+    @rule(arm=ARMS, data=st.binary(min_size=1, max_size=400))
+    def garbage(self, arm: int, data: bytes) -> None:
         self._count("garbage")
-        self._tick(frame=data.replace(b"S", b"s"), valid=False)  # no magic: it cannot hide a frame
+        self._tick(special={self._arm(arm): (data.replace(b"S", b"s"), False)})  # no magic: it hides no frame
 
-    @rule(cut=st.integers(1, 200))
-    def split_frame(self, cut: int) -> None:
+    @rule(arm=ARMS, cut=st.integers(1, 200))
+    def split_frame(self, arm: int, cut: int) -> None:
         self._count("split_frame")
-        frame = self.bed.master.state(self.bed.clock.now() + PERIOD, self._values(), self._buttons())
-        self.pending = frame[cut:]
-        self._tick(frame=frame[:cut], valid=False)
-        self._tick(frame=b"", valid=True)  # the rest arrives with the next read
+        arm = self._arm(arm)
+        frame = self._frame(arm)
+        self.hands[arm].pending = frame[cut:]
+        self._tick(special={arm: (frame[:cut], False)})
+        self._tick(special={arm: (b"", True)})  # the rest arrives with the next read
 
     # -- rules: camera, surgeme, operator ----------------------------------------------
     @precondition(lambda self: self.assist is not None)
@@ -226,61 +239,67 @@ class ControllerMachine(RuleBasedStateMachine):
         self.surgemes.value = surgeme
         self._run(5)
 
-    @rule()
-    def reset(self) -> None:
+    @rule(arm=ARMS)
+    def reset(self, arm: int) -> None:
         """The operator acknowledges a fault: the only way out of FAULT."""
         self._count("reset")
-        self.judge.reset(self.bed.controller.state(ARM) is SupervisorState.FAULT)
-        self.bed.controller.reset(ARM, self.bed.clock.now())
+        arm = self._arm(arm)
+        self.judges[arm].reset(self.bed.controller.state(arm) is SupervisorState.FAULT)
+        self.bed.controller.reset(arm, self.bed.clock.now())
         self._run(2)
 
-    # -- rules: the PSM and its bus ------------------------------------------------------
-    @rule(ticks=LONG_GAP)
-    def heartbeat_missing(self, ticks: int) -> None:
+    # -- rules: the PSMs and their buses --------------------------------------------------
+    @rule(arm=ARMS, ticks=LONG_GAP)
+    def heartbeat_missing(self, arm: int, ticks: int) -> None:
         self._count("heartbeat_missing")
-        self.bed.psm.heartbeats = False
+        psm = self.bed.psms[self._arm(arm)]
+        psm.heartbeats = False
         self._run(ticks)
-        self.bed.psm.heartbeats = True
+        psm.heartbeats = True
 
-    @rule(ticks=LONG_GAP)
-    def feedback_missing(self, ticks: int) -> None:
+    @rule(arm=ARMS, ticks=LONG_GAP)
+    def feedback_missing(self, arm: int, ticks: int) -> None:
         self._count("feedback_missing")
-        self.bed.psm.feedback = False
+        psm = self.bed.psms[self._arm(arm)]
+        psm.feedback = False
         self._run(ticks)
-        self.bed.psm.feedback = True
+        psm.feedback = True
 
-    @rule()
-    def reboot(self) -> None:
+    @rule(arm=ARMS)
+    def reboot(self, arm: int) -> None:
         self._count("reboot")
-        self.bed.psm.reboot(self.bed.clock.now() + PERIOD)
+        self.bed.psms[self._arm(arm)].reboot(self.bed.clock.now() + PERIOD)
         self._run(25)
 
-    @rule(state=st.sampled_from(["DISABLED", "FAULT"]))
-    def heartbeat_reports(self, state: str) -> None:
+    @rule(arm=ARMS, state=st.sampled_from(["DISABLED", "FAULT"]))
+    def heartbeat_reports(self, arm: int, state: str) -> None:
         """The PSM leaves ENABLED without a FAULT frame; only its heartbeat says so."""
         self._count(f"heartbeat_{state}")
-        if self.bed.psm.state == "ENABLED":  # a firmware leaves FAULT only by DISABLE or a reboot
-            self.bed.psm.state = state
+        psm = self.bed.psms[self._arm(arm)]
+        if psm.state == "ENABLED":  # a firmware leaves FAULT only by DISABLE or a reboot
+            psm.state = state
         self._run(15)
 
-    @rule(code=st.sampled_from(["TRACKING_ERROR", "JOINT_LIMIT", "WATCHDOG", "POWER", "ESTOP"]))
-    def fault_frame(self, code: str) -> None:
+    @rule(arm=ARMS, code=st.sampled_from(["TRACKING_ERROR", "JOINT_LIMIT", "WATCHDOG", "POWER", "ESTOP"]))
+    def fault_frame(self, arm: int, code: str) -> None:
         self._count("fault_frame")
-        self.bed.psm.fault(code)
-        self.judge.latch(f"FAULT frame {code}")
+        arm = self._arm(arm)
+        self.bed.psms[arm].fault(code)
+        self.judges[arm].latch(f"FAULT frame {code}")
         self._run(5)
 
-    @rule(error_class=st.integers(1, 0x1FF))
-    def can_error_frame(self, error_class: int) -> None:
+    @rule(arm=ARMS, error_class=st.integers(1, 0x1FF))
+    def can_error_frame(self, arm: int, error_class: int) -> None:
         self._count("can_error_frame")
-        self.bed.psm.error_frame(error_class)
-        self.judge.latch("CAN error frame")
+        arm = self._arm(arm)
+        self.bed.psms[arm].error_frame(error_class)
+        self.judges[arm].latch("CAN error frame")
         self._run(5)
 
-    @rule(joint=st.integers(0, 5), amount=st.floats(-0.8, 0.8))
-    def joint_pushed(self, joint: int, amount: float) -> None:
+    @rule(arm=ARMS, joint=st.integers(0, 5), amount=st.floats(-0.8, 0.8))
+    def joint_pushed(self, arm: int, joint: int, amount: float) -> None:
         self._count("joint_pushed")
-        self.bed.psm.push(joint, amount)
+        self.bed.psms[self._arm(arm)].push(joint, amount)
         self._run(5)
 
     # -- rules: time ---------------------------------------------------------------------
