@@ -85,7 +85,7 @@ def _bus(args: argparse.Namespace) -> int:
 def _controller(args: argparse.Namespace) -> int:
     from harness.fuzzing.controller_machine import run_controller_fuzz
 
-    report = run_controller_fuzz(args.examples, args.steps)  # derandomized: --seed does not apply
+    report = run_controller_fuzz(args.examples, args.steps, shrink=args.shrink)  # derandomized: no --seed
     print(f"controller: {report.runs} runs, {report.ticks} ticks, {report.setpoints} setpoints checked on the bus, "
           f"{report.moving} of them moving")
     print(f"  rule counts: {_counts(report.rules)}")
@@ -120,5 +120,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="hypothesis examples per property / state-machine runs (default 500)")
     parser.add_argument("--steps", type=int, default=50, help="rules per state-machine run (default 50)")
     parser.add_argument("--frames", type=int, default=500_000, help="frames for sigma7 and bus (default 500,000)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the frame fuzzers (default 0)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the frame fuzzers sigma7 and bus (default 0); the hypothesis targets are "
+                             "derandomized: the same budget runs the same examples")
+    parser.add_argument("--shrink", action="store_true",
+                        help="controller: shrink a falsified run to a minimal one (can take minutes)")
     parser.set_defaults(func=_run)
