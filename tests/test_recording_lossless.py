@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from harness.recording import Recorder, read_messages, read_recording
 #: written and how many are durable, then waits (on stdin) to be killed.
 CHILD = r"""
 import sys
+from collections import Counter
 from pathlib import Path
 from harness.recording import Recorder
 
@@ -153,3 +155,36 @@ def test_stitches_recordings_are_written_atomically(tmp_path, monkeypatch):
         stitches.write_stitches(path, second)
     assert path.read_bytes() == before
     assert np.array_equal(stitches.read_stitches(path).kinematics, first.kinematics)
+
+
+#: A target-reaching run whose process kills itself at 2.5 s of simulated time (a tick hook).
+KILLED_RUN = r"""
+import os, signal, sys
+from collections import Counter
+from pathlib import Path
+from harness.runner import run_scenario
+from harness.scenarios import load_scenario
+
+class KillAt:
+    def before_tick(self, now, rig, hands):
+        pass
+
+    def after_tick(self, now, rig):
+        if now >= 2.5:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+run_scenario(load_scenario("target-reaching"), seed=1, out_dir=Path(sys.argv[1]), hooks=[KillAt()])
+"""
+
+
+@pytest.mark.slow
+def test_a_target_reaching_run_killed_with_sigkill_reads_back_to_its_last_flushed_second(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    done = subprocess.run([sys.executable, "-c", KILLED_RUN, str(tmp_path)], env=env, capture_output=True)
+    assert done.returncode == -signal.SIGKILL, done.stderr.decode()[-2000:]
+    back = read_recording(tmp_path / "run.mcap")
+    assert not back.complete
+    times = [t for _, t, _ in back.messages]
+    assert times == sorted(times) and 2.0 <= times[-1] < 2.5  # chunks finish every 1 s of recording time
+    per_topic = Counter(topic for topic, _, _ in back.messages)
+    assert per_topic["/psm1/measured_js"] >= 100 and per_topic["/psm1/supervisor"] >= 100  # 50 Hz for 2 s
