@@ -149,7 +149,7 @@ class BusFuzzReport:
             self.examples.append(f"{kind}: {text}")
 
 
-def _check_client(report: BusFuzzReport, client: PsmClient, model: ClientModel, where: str) -> None:
+def _check_client(report: BusFuzzReport, client: PsmClient, model: ClientModel, now: float, where: str) -> None:
     problems: list[tuple[str, str]] = []
     if +client.rejected != +model.rejected:
         problems.append(("counts", f"rejected {dict(client.rejected)} != {dict(model.rejected)}"))
@@ -160,7 +160,7 @@ def _check_client(report: BusFuzzReport, client: PsmClient, model: ClientModel, 
     fault = None if client.fault is None else (client.fault.code, client.fault.joint, client.fault.value)
     if fault != model.fault:
         problems.append(("fault", f"{fault} != {model.fault}"))
-    if client.heartbeat_age() != client._clock.now() - model.heartbeat_time:
+    if client.heartbeat_age() != now - model.heartbeat_time:
         problems.append(("heartbeat_time", f"age {client.heartbeat_age()}"))
     try:
         js = client.measured_js()
@@ -209,7 +209,7 @@ def run_bus_fuzz(frames: int = 100_000, seed: int = 0, arm: int = 1, max_batch: 
                 report.violation("exception", f"PsmClient.poll raised {type(error).__name__}: {error}")
             report.client_polls += 1
             report.client_frames += len(batch)
-            _check_client(report, client, model, f"poll {report.client_polls}")
+            _check_client(report, client, model, now, f"poll {report.client_polls}")
         report.client_rejected, report.client_bus_errors = Counter(client.rejected), client.bus_errors
         report.client_states = report.outcomes["StateFrame"] - client.rejected["stale_sequence"]
     finally:
