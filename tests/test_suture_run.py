@@ -92,3 +92,13 @@ def test_a_model_file_drives_the_classifier_and_its_accuracy_is_measured(tmp_pat
     assert r.online_accuracy == pytest.approx(float(np.mean(truth == predicted)))
     assert set(predicted.tolist()) <= {-1, 0, 1, 2, 3, 4}
     assert (predicted[:50] == -1).all()  # nothing before the first full 3 s window
+
+
+def test_same_seed_same_run_bit_for_bit(one_throw, tmp_path):
+    """The first second again, same seed: the same 20 Hz kinematics as the full run, bit for bit."""
+    again = run_suture(_scenario(time_limit=1.0), seed=3, controller="traditional", skill=QUICK, throws=1,
+                       out_dir=tmp_path)
+    n = len(again.labels_20hz)
+    assert n == 20 and again.total_time_s is None and not again.completed
+    assert np.array_equal(again.kinematics_20hz, one_throw.kinematics_20hz[:n])
+    assert len(again.command_digest) == 64 and (tmp_path / "run.mcap").stat().st_size > 0

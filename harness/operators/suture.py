@@ -24,15 +24,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.paradigms import rotation_about
 from controller.surgeme import Surgeme
 from harness.operators.min_jerk import fitts_duration
 from harness.operators.skill import SutureSkill
 from harness.suture.hand import Hand, rotation_between
+from harness.suture.perception import Display
 from harness.suture.world import PRESS, SutureWorld
 
 OPEN, CLOSED = 0.6, 0.0  # gripper angles, rad
 PULL_DIRECTION = np.array([0.0, 0.5, math.sqrt(0.75)])  # task frame: up and across the wound
+#: the ground-truth surgeme of each stage of a throw (thread pulling is Other)
+STAGE_SURGEME = {"position": Surgeme.POSITIONING, "push": Surgeme.PUSH, "pull": Surgeme.PULL,
+                 "thread": Surgeme.OTHER, "handoff": Surgeme.HAND_OFF}
 THREAD_DIRECTION = np.array([0.2, 0.6, 0.77]) / np.linalg.norm([0.2, 0.6, 0.77])
 
 
@@ -57,21 +60,19 @@ class SutureOperator:
                  scale: float, throws: int, seed: int, hand_rotations: dict[int, np.ndarray],
                  assisted: bool = False) -> None:
         self.skill, self.world, self.assisted = skill, world, assisted
-        self.R_world_view = np.asarray(R_world_view, dtype=float)
         self._up = world.T_world_task[:3, 2].copy()
         self.rng = np.random.default_rng(seed)
+        self.display = Display(skill, R_world_view, self.rng)
         r = skill.reach
         self.hands = {1: Hand(R_world_hand, scale, r.tremor_amplitude, r.tremor_frequency, 0.0, CLOSED),
                       2: Hand(R_world_hand, scale, r.tremor_amplitude, r.tremor_frequency, 0.7, OPEN)}
         for arm, hand in self.hands.items():  # aligned with the tool, as the dVRK needs to engage
             hand.rotation = np.array(hand_rotations[arm], dtype=float)
-        self.n_throws = throws
         self.plan = [(j, s) for j in range(1, throws + 1) for s in self._stages(j)]
         self.step = 0
         self.done = False
         self.transitions: list[tuple[float, int, Surgeme]] = [(0.0, 1, Surgeme.POSITIONING)]
         self._ready = {1: 0.0, 2: 0.0}
-        self._percepts: dict[str, tuple[float, np.ndarray]] = {}
         self._next_decision = r.reaction_time
         self._enter(0.0)
 
@@ -89,8 +90,7 @@ class SutureOperator:
 
     @property
     def surgeme(self) -> Surgeme:
-        return {"position": Surgeme.POSITIONING, "push": Surgeme.PUSH, "pull": Surgeme.PULL,
-                "thread": Surgeme.OTHER, "handoff": Surgeme.HAND_OFF}[self.stage]
+        return STAGE_SURGEME[self.stage]
 
     def _enter(self, now: float) -> None:
         s = self.skill
@@ -98,6 +98,7 @@ class SutureOperator:
         self._dwell_until: float | None = None
         self._tries = 0
         self._hold_point: np.ndarray | None = None
+        self._placed = False  # Hand-off: the right tool has reached the spot
         pause = self.rng.exponential(s.hesitation_mean) if self.rng.random() < s.hesitation_probability else 0.0
         self._next_decision = max(self._next_decision, now + pause)
         self.hands[1].pedal = self.assisted and self.stage in ("position", "push")
@@ -117,39 +118,7 @@ class SutureOperator:
             getattr(self, f"_{self.stage}")(now, view)
         return {arm: hand.state(now) for arm, hand in self.hands.items()}
 
-    # -- perception and planning ---------------------------------------------------------------
-    def _unit_noise(self, key: str, now: float) -> np.ndarray:
-        """A unit-variance Ornstein-Uhlenbeck vector per perceived quantity: a misjudgement on
-        the display persists for about `perception_time` (a second look mostly agrees with
-        the first), then drifts; white noise per look would make the operator chase noise."""
-        tau = self.skill.perception_time
-        last = self._percepts.get(key)
-        if last is None:
-            value = self.rng.normal(0.0, 1.0, 3)
-        else:
-            decay = math.exp(-(now - last[0]) / tau)
-            value = decay * last[1] + math.sqrt(1.0 - decay * decay) * self.rng.normal(0.0, 1.0, 3)
-        self._percepts[key] = (now, value)
-        return value
-
-    def _seen_point(self, key: str, now: float, p: np.ndarray, reference: np.ndarray,
-                    contact: bool = False) -> np.ndarray:
-        """p as the display shows it: noise across the image and, larger, in depth, growing with
-        the separation from what it is judged against; in contact the tissue shows the depth."""
-        r = self.skill.reach
-        separation = float(np.linalg.norm(reference - p))
-        lateral = r.lateral_noise + r.lateral_slope * separation
-        depth = r.contact_noise if contact else r.depth_noise + r.depth_slope * separation
-        return p + self.R_world_view @ (self._unit_noise(key, now) * np.array([lateral, lateral, depth]))
-
-    def _seen_rotation(self, now: float, R: np.ndarray) -> np.ndarray:
-        """R as judged on the display: tilts out of the image far less certain than turns in it."""
-        s = self.skill
-        sigma = np.array([s.orientation_noise_depth, s.orientation_noise_depth, s.orientation_noise_image])
-        v = self.R_world_view @ (self._unit_noise("rotation", now) * sigma)
-        angle = float(np.linalg.norm(v))
-        return R if angle == 0.0 else rotation_about(tuple(v / angle), angle) @ R
-
+    # -- planning ---------------------------------------------------------------------------
     def _free(self, now: float, arm: int) -> bool:
         return now >= self._ready[arm] and not self.hands[arm].busy(now)
 
@@ -185,7 +154,7 @@ class SutureOperator:
             self._hold_point = tip.copy()
             return
         if self._free(now, 1):
-            error = self._hold_point - self._seen_point("tool1", now, tip, self._hold_point)
+            error = self._hold_point - self.display.point("tool1", now, tip, self._hold_point)
             along = self.world.T_world_task[:3, 0]
             error = error - (error @ along) * along
             if error @ self._up < 0.0:
@@ -212,8 +181,8 @@ class SutureOperator:
         touching = self.phase == "touch"
         aim = entry - np.array([0.0, 0.0, PRESS]) if touching else entry + np.array([0.0, 0.0, s.hover])
         contact = self._height(view.needle_tip) <= 0.0003
-        tip = self._seen_point("needle_tip", now, view.needle_tip, aim, contact=contact)
-        axis, angle = rotation_between(self._seen_rotation(now, view.T_world_tool[1][:3, :3]),
+        tip = self.display.point("needle_tip", now, view.needle_tip, aim, contact=contact)
+        axis, angle = rotation_between(self.display.rotation(now, view.T_world_tool[1][:3, :3]),
                                        self.world.R_world(throw.R_insert))
         error = aim - tip
         if angle > (1.5 if self.phase in ("approach", "touch") else 1.0) * s.orientation_tolerance:
@@ -254,8 +223,8 @@ class SutureOperator:
             if self._dwell_until is not None:
                 return
         T = view.T_world_tool[1]
-        grasp = self._seen_point("tool1", now, T[:3, 3], T[:3, 3])
-        R = self._seen_rotation(now, T[:3, :3])
+        grasp = self.display.point("tool1", now, T[:3, 3], T[:3, 3])
+        R = self.display.rotation(now, T[:3, :3])
         centre = grasp + R @ self.world.needle.centre
         axis = -R[:, 2] + self.rng.normal(0.0, s.push_axis_error, 3)
         angle = self.world.push_angle if self.phase == "start" else math.radians(12.0)
@@ -273,7 +242,7 @@ class SutureOperator:
             left.grip(now, OPEN, self.skill.grip_time)
             self.phase = "reach"
         if self.phase == "reach" and self._free(now, 2):
-            error = self._seen_point("needle_tip", now, view.needle_tip, tip2) - tip2
+            error = self.display.point("needle_tip", now, view.needle_tip, tip2) - tip2
             if self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
                 left.grip(now, CLOSED, self.skill.grip_time)
                 self._ready[2] = now + self.skill.grip_time + self.skill.reach.reaction_time
@@ -327,17 +296,17 @@ class SutureOperator:
         spot = self.world.to_world(self.world.handoff_point(self.throw))
         tip1 = view.T_world_tool[1][:3, 3]
         if self.phase == "start":
-            self.phase, self._placed = "meet", False
+            self.phase = "meet"
         if self.phase == "meet":
             if not self._placed and self._free(now, 1):
-                error = spot - self._seen_point("tool1", now, tip1, spot)
+                error = spot - self.display.point("tool1", now, tip1, spot)
                 if np.linalg.norm(error) > s.hold_tolerance:
                     self._reach(now, 1, error)
                     return
                 self._placed = True
             if self._free(now, 2):
                 if self._placed:
-                    error = tip1 - self._seen_point("needle_grasp", now, view.needle_grasp, tip1)
+                    error = tip1 - self.display.point("needle_grasp", now, view.needle_grasp, tip1)
                     if self._looks_done(now, float(np.linalg.norm(error)) <= 0.5 * self.world.task.grasp_distance):
                         self.hands[1].grip(now, CLOSED, s.grip_time)
                         self._ready[1] = now + s.grip_time + s.reach.reaction_time
@@ -346,7 +315,7 @@ class SutureOperator:
                     if self._dwell_until is not None:
                         return
                 else:
-                    error = spot - self._seen_point("needle_grasp", now, view.needle_grasp, spot)
+                    error = spot - self.display.point("needle_grasp", now, view.needle_grasp, spot)
                     if np.linalg.norm(error) <= s.hold_tolerance:
                         return
                 self._reach(now, 2, error, first=self._tries == 0)

@@ -48,7 +48,7 @@ class SutureResult:
     seed: int
     completed: bool
     throws_completed: int
-    total_time_s: float
+    total_time_s: float | None  # None when the run did not complete
     throw_times_s: list[float]
     surgeme_times_s: dict[str, float]
     push_perpendicularity_deg: dict[str, float | None]
@@ -200,7 +200,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
                 "predicted": np.array(predicted, dtype=int), "lambda": np.array(lambdas)}
     return SutureResult(
         scenario=scenario.name, controller=controller, skill=skill_name, seed=seed, completed=operator.done,
-        throws_completed=completed_throws, total_time_s=end if operator.done else float("nan"),
+        throws_completed=completed_throws, total_time_s=end if operator.done else None,
         throw_times_s=throw_times(operator.transitions, end, completed_throws),
         surgeme_times_s=surgeme_times(operator.transitions, end),
         push_perpendicularity_deg=stats(perp),
