@@ -16,7 +16,7 @@ from controller.rate_limit import RateLimiter
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ControllerBed
-from harness.fuzzing.controller_machine import ControllerMachine, run_controller_fuzz
+from harness.fuzzing.controller_machine import KEY, ControllerMachine, run_controller_fuzz
 from harness.fuzzing.setpoint_judge import VELOCITY_BOUND
 from harness.rig import aim_joints
 
@@ -33,13 +33,14 @@ def test_no_falsified_invariant_in_250_runs_over_the_whole_controller(capsys):
     assert report.setpoints > 5000 and report.moving > 1000  # the arm really moved, and was judged
     for state in SupervisorState:
         assert report.states[state.value] > 50, state  # every supervisor state was visited
-    rules = [name for name in dir(ControllerMachine) if getattr(getattr(ControllerMachine, name), "hypothesis_stateful_rule", None)]
+    rules = [name for name in dir(ControllerMachine)
+             if getattr(getattr(ControllerMachine, name), "hypothesis_stateful_rule", None)]
     assert len(report.rules) >= len(rules) >= 20  # every rule ran (heartbeat_reports counts per state)
     assert 0.0 <= report.lam_min < report.lam_max <= 1.0  # C-IAC was attached and stepped
 
 
-def _bed() -> tuple[ControllerBed, list]:
-    bed = ControllerBed({ARM: aim_joints(np.array([0.0, 0.0, -0.12]))})
+def _bed(key: bytes | None = None) -> tuple[ControllerBed, list]:
+    bed = ControllerBed({ARM: aim_joints(np.array([0.0, 0.0, -0.12]))}, key=key)
     return bed, []
 
 
@@ -55,13 +56,16 @@ def _run(bed: ControllerBed, ticks: int, setpoints: list) -> None:
         setpoints += bed.tick(0.001, {ARM: _hand(bed, bed.clock.now() + 0.001)})[ARM]
 
 
-def test_the_machine_without_faults_engages_and_follows_the_hand():
-    """The bed itself: a clean run enables, homes, aligns, engages and moves the arm."""
-    bed, setpoints = _bed()
+@pytest.mark.parametrize("key", [None, KEY], ids=["plain", "authenticated"])
+def test_the_bed_without_faults_engages_the_arm(key):
+    """The bed itself: a clean run enables, homes, aligns and engages the arm."""
+    bed, setpoints = _bed(key)
     try:
         _run(bed, 50, setpoints)
         assert bed.controller.state(ARM) is SupervisorState.ENABLED and len(setpoints) > 30
         assert bed.psms[ARM].commands[0][1] == "ENABLE" and bed.psms[ARM].state == "ENABLED"
+        assert bed.links[ARM].master.authenticated == (key is not None)
+        assert bed.links[ARM].master.decoder.accepted == 50
     finally:
         bed.close()
 

@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+import shutil
 import socket
 import struct
+import tempfile
+import zlib
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 
@@ -35,7 +39,16 @@ from controller.controller import Controller
 from controller.surgeme import Surgeme
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_codec import CommandFrame, PsmCodec, SetpointFrame
-from firmware_io.sigma7_frames import STATE_PAYLOAD, Buttons, FrameType, encode_frame
+from firmware_io.sigma7_auth import decode_hello, encode_hello, new_nonce, session_keys
+from firmware_io.sigma7_frames import (
+    CRC,
+    HELLO_SIZE,
+    STATE_PAYLOAD,
+    TAG_SIZE,
+    Buttons,
+    FrameType,
+    encode_frame,
+)
 from harness.emulate import R_camera_psm
 from harness.emulators.sigma7 import settle
 from harness.scene import Scene
@@ -44,9 +57,15 @@ _runs = itertools.count()
 
 
 class RawMaster:
-    """The sigma.7's end of the TCP link: a loopback listener that writes raw bytes."""
+    """The sigma.7's end of the TCP link: a loopback listener that writes raw bytes.
 
-    def __init__(self) -> None:
+    With a pre-shared `key` it opens the authenticated session as the device does (reads
+    the controller's HELLO, answers with its own) and tags the frames `state` builds.
+    """
+
+    def __init__(self, key: bytes | None = None) -> None:
+        self._psk = key
+        self.state_key: bytes | None = None
         self._listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._listener.bind(("127.0.0.1", 0))
         self._listener.listen(1)
@@ -59,6 +78,17 @@ class RawMaster:
         self._listener.settimeout(timeout)
         self._conn, _ = self._listener.accept()
         self._conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if self._psk is not None:
+            self._conn.settimeout(timeout)
+            hello = b""
+            while len(hello) < HELLO_SIZE and (chunk := self._conn.recv(HELLO_SIZE - len(hello))):
+                hello += chunk
+            client_nonce = decode_hello(hello)
+            if client_nonce is None:
+                raise ConnectionError("the controller did not open an authenticated session")
+            server_nonce = new_nonce()
+            self.state_key = session_keys(self._psk, server_nonce, client_nonce).state
+            self.send(encode_hello(server_nonce))
 
     def send(self, data: bytes) -> None:
         self._conn.sendall(data)
@@ -67,7 +97,14 @@ class RawMaster:
     def state(self, now: float, values: list[float], buttons: int) -> bytes:
         """A STATE frame (next sequence, device time `now`) of 20 floats, whatever their values."""
         self.sequence += 1
-        return encode_frame(FrameType.STATE, self.sequence, now, STATE_PAYLOAD.pack(*values, buttons))
+        return encode_frame(FrameType.STATE, self.sequence, now, STATE_PAYLOAD.pack(*values, buttons), self.state_key)
+
+    def forged(self, now: float, values: list[float], buttons: int, tag: bytes) -> bytes:
+        """A STATE frame with `tag` in place of its HMAC (and a valid CRC): what an attacker
+        without the key can send. Needs an authenticated session."""
+        frame = self.state(now, values, buttons)
+        body = frame[:-(TAG_SIZE + CRC.size)] + tag
+        return body + CRC.pack(zlib.crc32(body))
 
     def close(self) -> None:
         for sock in (self._conn, self._listener):
@@ -185,7 +222,8 @@ class ControllerBed:
     """A RawMaster and a ScriptedPsm per arm, and the controller `build_controller` makes of a
     bench naming them (one pair, or both as the dVRK pairs them)."""
 
-    def __init__(self, starts: dict[int, np.ndarray], jaw: float = 0.3, scene: Scene = Scene()) -> None:
+    def __init__(self, starts: dict[int, np.ndarray], jaw: float = 0.3, scene: Scene = Scene(),
+                 key: bytes | None = None) -> None:
         self.clock = SimulatedClock()
         self.stack = ExitStack()
         self.masters: dict[int, RawMaster] = {}
@@ -193,16 +231,17 @@ class ControllerBed:
         try:
             masters, psms = {}, {}
             run = next(_runs)
+            key_file = self._key_file(key) if key is not None else None
             for arm, q in sorted(starts.items()):
                 side, name = PAIRS[arm]
-                self.masters[arm] = master = RawMaster()
+                self.masters[arm] = master = RawMaster(key)
                 self.stack.callback(master.close)
                 channel = f"controller-fuzz-{run}-{name}"
                 device_bus = can.Bus(interface="virtual", channel=channel, fd=True)
                 self.stack.callback(device_bus.shutdown)
                 self.psms[arm] = ScriptedPsm(device_bus, arm, q, jaw)
                 host, port = master.address
-                masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port)
+                masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port, key_file=key_file)
                 psms[name] = PsmCanConfig(backend="psm-can",
                                           bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
                                           R_camera_psm=R_camera_psm(scene, arm).tolist())
@@ -214,6 +253,16 @@ class ControllerBed:
             self.stack.close()
             raise
         self.links = self.controller.links
+
+    def _key_file(self, key: bytes) -> str:
+        """The key in a file only its owner may read (as `load_key` demands), removed at close."""
+        folder = tempfile.mkdtemp(prefix="ciac-fuzz-key-")
+        self.stack.callback(shutil.rmtree, folder)
+        path = os.path.join(folder, "sigma7.key")
+        descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(descriptor, "wb") as handle:
+            handle.write(key)
+        return path
 
     def tick(self, period: float, frames: dict[int, bytes | None]) -> dict[int, list[BusSetpoint]]:
         """One lock-step tick of `period` s: each master's bytes, each PSM's frames, `update`;

@@ -2,19 +2,21 @@
 
 Each example builds a real `Controller` on real links (`ControllerBed`: a TCP master
 writing raw bytes and a python-can virtual bus to a scripted PSM per arm), for PSM1
-alone or for both arms, optionally with C-IAC attached to PSM1, and drives it with
-rules (each on a drawn arm): hand motion and jumps, rotations and alignment,
-non-finite fields, bent rotations, undefined buttons, garbage bytes and frames split
-across reads, clutch, presence, a silent master, camera results and surgemes, missing
-heartbeats, heartbeats reporting BOOT, DISABLED or FAULT, FAULT frames, CAN error
-frames, a lost joint feedback, a joint pushed off its setpoint, the operator's reset,
-and clock steps up to seconds (a stalled loop).
+alone or for both arms, plain or authenticated, optionally with C-IAC attached to
+PSM1, and drives it with rules (each on a drawn arm): hand motion and jumps, rotations
+and alignment, non-finite fields, bent rotations, undefined buttons, garbage bytes,
+frames split across reads, replayed frames, forged tags, clutch, presence, a silent
+master, camera results and surgemes, missing heartbeats, heartbeats reporting BOOT,
+DISABLED or FAULT, FAULT frames, CAN error frames, a lost joint feedback, a joint
+pushed off its setpoint, the operator's reset, and clock steps up to seconds (a
+stalled loop).
 
 Every tick's SETPOINT frames, as they really went on the bus, are judged by
 `harness.fuzzing.setpoint_judge.SetpointJudge` (its docstring lists the invariants).
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import numpy as np
@@ -47,6 +49,8 @@ TASK = CiacConfig(
     workspace_lo=(-0.03, -0.04, -0.005), workspace_hi=(0.07, 0.04, 0.05),
     positioning_height=0.004, handoff_height=0.015, pull_height=0.02, intent_backend="scalar",
 )
+#: the pre-shared key of authenticated runs (a key file's content: printable, no whitespace)
+KEY = b"ciac-fuzz-sigma7-pre-shared-key-0123456789"
 #: the arm a rule acts on (PSM1 in a run that has only PSM1)
 ARMS = st.integers(1, 2)
 #: ticks of a missing heartbeat or joint state: short ones, and ones around the 100 ms timeouts
@@ -57,14 +61,15 @@ class ControllerMachine(RuleBasedStateMachine):
     report = ControllerFuzzReport()
 
     @initialize(tip=st.tuples(st.floats(-0.01, 0.04), st.floats(-0.02, 0.02), st.floats(0.005, 0.04)),
-                bimanual=st.booleans(), ciac=st.booleans(), window=st.integers(1, 12))
-    def build(self, tip: tuple, bimanual: bool, ciac: bool, window: int) -> None:
+                bimanual=st.booleans(), authenticated=st.booleans(), ciac=st.booleans(), window=st.integers(1, 12))
+    def build(self, tip: tuple, bimanual: bool, authenticated: bool, ciac: bool, window: int) -> None:
         self.report.runs += 1
         tips = {1: np.array(tip) + SCENE.T_world_task[:3, 3], 2: PARKED_TIPS[2]}
         self.arms = (1, 2) if bimanual else (1,)
         starts = {arm: aim_joints((np.linalg.inv(SCENE.T_world_psm(arm)) @ np.append(tips[arm], 1.0))[:3])
                   for arm in self.arms}
-        self.bed = ControllerBed(starts, scene=SCENE)
+        self.keyed = authenticated
+        self.bed = ControllerBed(starts, scene=SCENE, key=KEY if authenticated else None)
         self.assist = None
         if ciac:  # on PSM1, as the runner attaches it
             self.surgemes = Surgemes()
@@ -73,6 +78,7 @@ class ControllerMachine(RuleBasedStateMachine):
             self.assist = CiacAssistance(blender, T_psm_task, self.surgemes, self.bed.links[1].mapping)
             self.bed.controller.assistance[1] = self.assist
         self.hands = {arm: Hand(self._aligned(arm)) for arm in self.arms}
+        self.sent: dict[int, collections.deque[bytes]] = {arm: collections.deque(maxlen=64) for arm in self.arms}
         self.judges = {arm: SetpointJudge(self.report) for arm in self.arms}
 
     def teardown(self) -> None:
@@ -105,6 +111,8 @@ class ControllerMachine(RuleBasedStateMachine):
                 hand.position = hand.position + hand.velocity * period
                 frame = self.bed.masters[arm].state(self.bed.clock.now() + period, hand.values(), hand.buttons())
             completed[arm] = False
+            if frame is not None and valid and not hand.pending:
+                self.sent[arm].append(frame)
             if frame is not None:
                 frame, completed[arm], hand.pending = hand.pending + frame, valid, b""
             elif hand.pending:
@@ -214,6 +222,25 @@ class ControllerMachine(RuleBasedStateMachine):
     def garbage(self, arm: int, data: bytes) -> None:
         self._count("garbage")
         self._tick(special={self._arm(arm): (data.replace(b"S", b"s"), False)})  # no magic: it hides no frame
+
+    @rule(arm=ARMS, back=st.integers(1, 64))
+    def replayed_frame(self, arm: int, back: int) -> None:
+        """An earlier frame sent again (a replay): its sequence is old, it must be refused."""
+        self._count("replayed_frame")
+        arm = self._arm(arm)
+        sent = self.sent[arm]
+        if sent:
+            self._tick(special={arm: (sent[-min(back, len(sent))], False)})
+
+    @precondition(lambda self: self.keyed)
+    @rule(arm=ARMS, tag=st.binary(min_size=32, max_size=32))
+    def forged_frame(self, arm: int, tag: bytes) -> None:
+        """A frame without the key: a made-up HMAC tag (and a valid CRC)."""
+        self._count("forged_frame")
+        arm = self._arm(arm)
+        hand = self.hands[arm]
+        frame = self.bed.masters[arm].forged(self.bed.clock.now() + PERIOD, hand.values(), hand.buttons(), tag)
+        self._tick(special={arm: (frame, False)})
 
     @rule(arm=ARMS, cut=st.integers(1, 200))
     def split_frame(self, arm: int, cut: int) -> None:
