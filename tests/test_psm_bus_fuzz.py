@@ -33,19 +33,21 @@ def test_100k_frames_decode_as_the_reference_says_with_no_exception_and_nothing_
 
 
 def test_the_client_counts_every_reject_by_reason_and_every_error_frame(report):
-    violations = {k: n for k, n in report.violations.items() if k != "client_measured_js_after_boot"}
-    assert violations == {}, report.examples
+    assert +report.violations == {}, report.examples
     decoded_rejects = {r: report.outcomes[r] for r in ("unknown_id", "bad_length", "remote_frame", "bad_enum",
                                                          "non_finite")}
     for reason, count in decoded_rejects.items():
         assert report.client_rejected[reason] == count, reason
     assert report.client_bus_errors == report.mutations["error_frame"] > 5000
     assert report.client_rejected["stale_sequence"] > 1000 and report.client_rejected["stale_heartbeat"] > 100
-    assert report.client_rejected["unexpected_frame"] == report.outcomes["SetpointFrame"] + report.outcomes["CommandFrame"]
+    unexpected = report.outcomes["SetpointFrame"] + report.outcomes["CommandFrame"]  # this arm's, sent by another node
+    assert report.client_rejected["unexpected_frame"] == unexpected
     assert report.client_states > 5000
 
 
 def test_after_a_boot_heartbeat_the_client_has_no_joint_state_until_a_new_one_arrives(report):
+    """Found by this fuzz (7 of 100,000 frames' polls): PsmClient voided its STATE on BOOT but
+    kept the cached measured_js, so a pre-boot joint state was still returned (fixed in cebce30)."""
     assert report.violations["client_measured_js_after_boot"] == 0, report.examples
 
 
