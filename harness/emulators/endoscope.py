@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from controller import kinematics, markers
 from firmware_io.endoscope import CameraModel, Frame, NewestFrame
 from harness.emulators.endoscope_draw import (
-    PlanarTexture, UndistortLookup, clip_segment, cylinder_outline, fill, hidden_fraction, polyline, sample_edges,
+    PlanarTexture, UndistortLookup, clip_polygon, clip_segment, cylinder_outline, fill, hidden_fraction, polyline, sample_edges,
 )
 from harness.scene import Scene
 
@@ -202,15 +202,21 @@ class EmulatedEndoscope:
             cfg, cam = self.config, self.camera
             image = np.empty((cam.height, cam.width, 3), np.uint8)
             image[:] = TABLE
-            project = lambda pts: cam.project((T_camera_task[:3, :3] @ pts.T).T + T_camera_task[:3, 3])  # noqa: E731
+            to_camera = lambda pts: (T_camera_task[:3, :3] @ pts.T).T + T_camera_task[:3, 3]  # noqa: E731
+            project = lambda pts: cam.project(to_camera(pts))  # noqa: E731
             (ax, ay), (bx, by) = cfg.phantom
-            fill(image, project(sample_edges(np.array([[ax, ay, 0], [bx, ay, 0], [bx, by, 0], [ax, by, 0]], float), 16)), TISSUE)
+            phantom = np.array([[ax, ay, 0], [bx, ay, 0], [bx, by, 0], [ax, by, 0]], float)
+            visible = clip_polygon(to_camera(phantom), 0.01, *self._view_bounds)
+            if visible is not None:  # the parts of the phantom far outside the view are not drawn
+                fill(image, cam.project(sample_edges(visible, 16)), TISSUE)
             T_camera_board = T_camera_task @ markers.T_TASK_BOARD
             self._board_px = project(sample_edges(markers.board_outline_task(), 8))
             self._board.draw(image, self._lookup, T_camera_board, self._board_px, self._board_px[::8])
             (wx0, wy0), (wx1, wy1) = cfg.wound
-            t = np.linspace(0.0, 1.0, 16)[:, None]
-            polyline(image, project(np.column_stack([wx0 + t * (wx1 - wx0), wy0 + t * (wy1 - wy0), 0 * t])), WOUND, 2)
+            wound = clip_segment(*to_camera(np.array([[wx0, wy0, 0.0], [wx1, wy1, 0.0]])), 0.01, *self._view_bounds)
+            if wound is not None:
+                t = np.linspace(0.0, 1.0, 16)[:, None]
+                polyline(image, cam.project(wound[0] + t * (wound[1] - wound[0])), WOUND, 2)
             for x, y in cfg.entry_points:
                 u, v = project(np.array([[x, y, 0.0]]))[0]
                 cv2.circle(image, (round(u * 16), round(v * 16)), 40, ENTRY, -1, cv2.LINE_AA, 4)

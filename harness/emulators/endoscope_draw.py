@@ -91,6 +91,12 @@ def sample_edges(corners: np.ndarray, samples: int) -> np.ndarray:
     return np.concatenate([a + t * (b - a) for a, b in zip(corners, nxt)])
 
 
+def _view_planes(near: float, half_width: float, half_height: float) -> tuple[tuple[float, float, float, float], ...]:
+    """(a, b, c, d) with a X + b Y + c Z + d >= 0 inside: the near plane and the widened pyramid."""
+    return ((0.0, 0.0, 1.0, -near), (-1.0, 0.0, half_width, 0.0), (1.0, 0.0, half_width, 0.0),
+            (0.0, -1.0, half_height, 0.0), (0.0, 1.0, half_height, 0.0))
+
+
 def clip_segment(A: np.ndarray, B: np.ndarray, near: float, half_width: float, half_height: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The part of segment AB (camera frame) in front of `near` and inside a widened view
     pyramid |X| <= half_width Z, |Y| <= half_height Z (the distortion model means nothing
@@ -98,9 +104,9 @@ def clip_segment(A: np.ndarray, B: np.ndarray, near: float, half_width: float, h
     ax, ay, az = (float(v) for v in A)
     dx, dy, dz = (float(v) for v in B - A)
     lo, hi = 0.0, 1.0
-    # each constraint: f0 + t df >= 0
-    for f0, df in ((az - near, dz), (half_width * az - ax, half_width * dz - dx), (half_width * az + ax, half_width * dz + dx),
-                   (half_height * az - ay, half_height * dz - dy), (half_height * az + ay, half_height * dz + dy)):
+    # each plane: f0 + t df >= 0 along the segment
+    for a, b, c, d in _view_planes(near, half_width, half_height):
+        f0, df = a * ax + b * ay + c * az + d, a * dx + b * dy + c * dz
         if abs(df) < 1e-15:
             if f0 < 0.0:
                 return None
@@ -111,6 +117,27 @@ def clip_segment(A: np.ndarray, B: np.ndarray, near: float, half_width: float, h
     if hi <= lo:
         return None
     return A + lo * (B - A), A + hi * (B - A)
+
+
+def clip_polygon(points: np.ndarray, near: float, half_width: float, half_height: float) -> np.ndarray | None:
+    """The part of a planar polygon (N x 3, camera frame) inside the view of `clip_segment`
+    (Sutherland-Hodgman, one plane at a time); None when nothing is left. Projecting a
+    vertex far outside the view or behind the camera means nothing (or NaN)."""
+    poly = [tuple(float(v) for v in p) for p in points]
+    for a, b, c, d in _view_planes(near, half_width, half_height):
+        if not poly:
+            return None
+        out = []
+        for i, P in enumerate(poly):
+            Q = poly[(i + 1) % len(poly)]
+            fp, fq = a * P[0] + b * P[1] + c * P[2] + d, a * Q[0] + b * Q[1] + c * Q[2] + d
+            if fp >= 0.0:
+                out.append(P)
+            if (fp >= 0.0) != (fq >= 0.0):
+                t = fp / (fp - fq)
+                out.append(tuple(p + t * (q - p) for p, q in zip(P, Q)))
+        poly = out
+    return np.array(poly) if len(poly) >= 3 else None
 
 
 def cylinder_outline(A: np.ndarray, B: np.ndarray, radius: float, samples: int = 4) -> np.ndarray:
