@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from controller.surgeme import Surgeme
-from harness.commands.dataset import recording_name, surgeme_labels, to_recording, write_dataset
+from harness.commands.dataset import recording_name, surgeme_labels, to_recording, write_manifest, write_run
 from harness.datasets.stitches import read_stitches
 from harness.training.data import load_dataset
 from harness.training.folds import kfold
@@ -21,7 +21,7 @@ def _run(seed, steps=120):
 
 def test_written_recordings_read_back_exactly_and_fold(tmp_path):
     runs = [_run(1001 + i) for i in range(5)]
-    manifest = write_dataset(runs, tmp_path, {"operator": "expert"})
+    manifest = write_manifest(tmp_path, [write_run(tmp_path, r) for r in runs], {"operator": "expert"})
     assert sorted(p.name for p in tmp_path.glob("*.txt")) == [f"Suture_Expert{1001 + i}.txt" for i in range(5)]
     assert not list(tmp_path.glob(".*"))  # no temporary files left
     back = read_stitches(tmp_path / "Suture_Expert1003.txt")

@@ -95,19 +95,20 @@ def check_read_back(path: Path, recording: Recording) -> None:
         raise DatasetError(f"{path}: name parses as user {back.user!r} trial {back.trial!r}")
 
 
-def write_dataset(runs: list[dict[str, Any]], out: Path, meta: dict[str, Any]) -> dict[str, Any]:
-    """Write, read back and check every run; the manifest (also written as dataset.json)."""
+def write_run(out: Path, run: dict[str, Any]) -> dict[str, Any]:
+    """Write one run's recording, read it back and check it; its manifest entry."""
     out.mkdir(parents=True, exist_ok=True)
-    entries = []
-    for run in runs:
-        recording = to_recording(run["operator"], run["seed"], run["kinematics"], run["labels"])
-        path = out / f"{recording.name}.txt"
-        write_stitches(path, recording)  # atomic: whole or absent
-        check_read_back(path, recording)
-        counts = np.bincount(recording.labels, minlength=len(Surgeme))
-        entries.append({"file": path.name, "rows": len(recording),
-                        "labels": {s.label: int(counts[s]) for s in Surgeme},
-                        **{k: v for k, v in run.items() if k not in ("kinematics", "labels", "name", "operator")}})
+    recording = to_recording(run["operator"], run["seed"], run["kinematics"], run["labels"])
+    path = out / f"{recording.name}.txt"
+    write_stitches(path, recording)  # atomic: whole or absent
+    check_read_back(path, recording)
+    counts = np.bincount(recording.labels, minlength=len(Surgeme))
+    return {"file": path.name, "rows": len(recording), "labels": {s.label: int(counts[s]) for s in Surgeme},
+            **{k: v for k, v in run.items() if k not in ("kinematics", "labels", "name", "operator")}}
+
+
+def write_manifest(out: Path, entries: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
+    """Load the folder through the `stitches:DIR` spec `train` takes; write and return dataset.json."""
     loaded, _ = load_dataset(f"stitches:{out}", 2)
     manifest = {**meta, "recordings": entries, "folder_recordings": len(loaded)}
     write_atomic(out / "dataset.json", json.dumps(manifest, indent=2).encode())
@@ -124,25 +125,27 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    entries: list[dict[str, Any]] = []
 
-    def done(job: tuple, run: dict[str, Any]) -> None:
+    def done(job: tuple, run: dict[str, Any]) -> None:  # written as each run ends: a long job keeps its part
+        entries.append(write_run(args.out, run))
         print(f"{run['name']}: {'completed' if run['completed'] else 'NOT completed'}, "
               f"{run['throws_completed']} throws, {run['sim_time_s']:.1f} s simulated, "
               f"{len(run['labels'])} rows, {run['real_time_factor']:.2f}x real time", flush=True)
 
     try:
-        runs = run_jobs(record, jobs, args.jobs, on_done=done)
-        manifest = write_dataset(runs, args.out, {"operator": args.operator, "controller": "traditional",
-                                                  "scenario": args.scenario, "throws": args.throws,
-                                                  "seeds": [j[2] for j in jobs]})
+        run_jobs(record, jobs, args.jobs, on_done=done)
+        manifest = write_manifest(args.out, entries, {"operator": args.operator, "controller": "traditional",
+                                                      "scenario": args.scenario, "throws": args.throws,
+                                                      "seeds": [j[2] for j in jobs]})
     except (DatasetError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rows = sum(e["rows"] for e in manifest["recordings"])
-    print(f"wrote {len(runs)} recordings ({rows} rows at 20 Hz, {rows / 20:.0f} s) to {args.out}/, "
+    rows = sum(e["rows"] for e in entries)
+    print(f"wrote {len(entries)} recordings ({rows} rows at 20 Hz, {rows / 20:.0f} s) to {args.out}/, "
           "each read back bit for bit by the STITCHES reader")
-    print(f"train with: ciac-harness train --dataset stitches:{args.out} --folds {min(5, len(runs))} --out MODEL_DIR")
-    incomplete = [e["file"] for e in manifest["recordings"] if not e["completed"]]
+    print(f"train with: ciac-harness train --dataset stitches:{args.out} --folds {min(5, len(entries))} --out MODEL_DIR")
+    incomplete = [e["file"] for e in entries if not e["completed"]]
     if incomplete:
         print(f"warning: not completed (written with the throws done): {', '.join(incomplete)}", file=sys.stderr)
     return 0 if not incomplete else 1
