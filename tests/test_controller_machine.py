@@ -14,6 +14,7 @@ from controller import kinematics
 from controller.controller import Controller
 from controller.rate_limit import RateLimiter
 from controller.safety import SupervisorState
+from controller.tracking import TrackingMonitor
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ControllerBed
 from harness.fuzzing.controller_machine import KEY, ControllerMachine, run_controller_fuzz
@@ -127,8 +128,13 @@ def _hold_in_fault(monkeypatch):
     monkeypatch.setattr(Controller, "_stop", lambda self, link: self._hold(link) if link.command is not None else None)
 
 
-@pytest.mark.parametrize("sabotage, found", [(_no_rate_limit, "stepped"), (_hold_in_fault, "a setpoint in FAULT")],
-                         ids=["no rate limit", "setpoints in FAULT"])
+def _no_tracking_check(monkeypatch):
+    monkeypatch.setattr(TrackingMonitor, "check", lambda self, now, setpoint, measured: None)
+
+
+@pytest.mark.parametrize("sabotage, found", [(_no_rate_limit, "stepped"), (_hold_in_fault, "a setpoint in FAULT"),
+                                             (_no_tracking_check, "off its setpoint")],
+                         ids=["no rate limit", "setpoints in FAULT", "no tracking check"])
 def test_the_machine_catches_a_controller_that_breaks_its_contract(monkeypatch, sabotage, found):
     sabotage(monkeypatch)
     report = run_controller_fuzz(60, STEPS)

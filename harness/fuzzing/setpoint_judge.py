@@ -30,7 +30,8 @@ import numpy as np
 from controller import kinematics
 from controller.rate_limit import JAW_VELOCITY_LIMIT, JOINT_VELOCITY_LIMITS
 from controller.safety import SupervisorState
-from firmware_io.psm_limits import LIMIT_SLACK
+from controller.tracking import TrackingMonitor
+from firmware_io.psm_limits import LIMIT_SLACK, TRACKING_TOLERANCE
 from harness.fuzzing.controller_bed import BusSetpoint
 
 PERIOD = 0.001
@@ -42,6 +43,9 @@ VELOCITY_BOUND = (*JOINT_VELOCITY_LIMITS, JAW_VELOCITY_LIMIT)
 MAX_BOUND_DT = 2 * PERIOD  # a stalled loop does not license a larger step
 F32_SLACK = 1e-6  # setpoints cross the bus as float32
 STILL = {"DISABLED", "HOLD", "ALIGNING", "FAULT"}
+#: the tracking check's persistence: an error beyond the tolerance for this long is a FAULT
+TRACKING_PERSISTENCE = TrackingMonitor().persistence
+TRACKING_MARGIN = 1e-4  # errors within this of the tolerance are left to the float32 rounding
 _LIMITS = [*kinematics.JOINT_LIMITS.tolist(), list(kinematics.JAW_LIMITS)]
 
 
@@ -83,6 +87,7 @@ class SetpointJudge:
         self.in_use = False  # a setpoint went out on the previous tick
         self.latched: str | None = None  # the injected fault that forbids any setpoint until reset
         self.faulted = False
+        self._off_since: float | None = None  # since when the arm is clearly off its setpoint
 
     def sample(self, now: float, present: bool, clutch: bool) -> None:
         """A valid master sample was completed on the link at `now`."""
@@ -115,6 +120,7 @@ class SetpointJudge:
             assert state is SupervisorState.FAULT, f"FAULT left without a reset: {state.value} at {now:.3f}"
         self.faulted = state is SupervisorState.FAULT
         assert len(setpoints) <= 1, f"{len(setpoints)} setpoints in one tick at {now:.3f}"
+        self._tracking(now, setpoints)
         for sp in setpoints:
             report.setpoints += 1
             values = sp.position
@@ -131,6 +137,25 @@ class SetpointJudge:
         if lam is not None:
             assert math.isfinite(lam) and 0.0 <= lam <= 1.0, f"lambda {lam} at {now:.3f}"
             report.lam_min, report.lam_max = min(report.lam_min, lam), max(report.lam_max, lam)
+
+    def _tracking(self, now: float, setpoints: list[BusSetpoint]) -> None:
+        """No setpoint once the arm has been clearly off the previous one (measured against it
+        beyond the dVRK tolerance) for longer than the tracking check may take to fault."""
+        if not (setpoints and self.in_use):
+            self._off_since = None
+            return
+        measured = setpoints[0].measured
+        off = [i for i, (p, m, tol) in enumerate(zip(self.previous, measured, TRACKING_TOLERANCE))
+               if abs(p - m) > tol + TRACKING_MARGIN]
+        if not off:
+            self._off_since = None
+            return
+        if self._off_since is None:
+            self._off_since = now
+        late = now - self._off_since - TRACKING_PERSISTENCE
+        i = off[0]
+        assert late <= 2 * PERIOD, (f"a setpoint with joint {i} {abs(self.previous[i] - measured[i]):.3f} off its "
+                                    f"setpoint for {(now - self._off_since) * 1e3:.0f} ms at {now:.3f}")
 
     def _step(self, now: float, period: float, sp: BusSetpoint) -> None:
         dt = min(period, MAX_BOUND_DT)
