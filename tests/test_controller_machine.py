@@ -1,11 +1,13 @@
 """The hypothesis state machine over the whole controller (harness/fuzzing/controller_machine.py).
 
-CI runs 250 examples of up to 20 rules (about 20 s), half of them bimanual; `ciac-harness
+CI runs 200 examples of up to 20 rules (about 15 s), half of them bimanual; `ciac-harness
 fuzz controller --examples N` runs more. The machine judges the setpoints that really went
 on the bus.
 Below it, two supervisor faults the machine found (fixed in 210faf0), each on its own.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ import pytest
 from controller import kinematics
 from controller.controller import Controller
 from controller.rate_limit import RateLimiter
-from controller.safety import SupervisorState
+from controller.safety import ArmSupervisor, SupervisorState
 from controller.tracking import TrackingMonitor
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ControllerBed
@@ -21,11 +23,11 @@ from harness.fuzzing.controller_machine import KEY, ControllerMachine, run_contr
 from harness.fuzzing.setpoint_judge import VELOCITY_BOUND
 from harness.rig import aim_joints
 
-EXAMPLES, STEPS = 250, 20
+EXAMPLES, STEPS = 200, 20
 ARM = 1
 
 
-def test_no_falsified_invariant_in_250_runs_over_the_whole_controller(capsys):
+def test_no_falsified_invariant_in_200_runs_over_the_whole_controller(capsys):
     report = run_controller_fuzz(EXAMPLES, STEPS)
     with capsys.disabled():
         print(f"\n{report.summary()}")
@@ -132,10 +134,22 @@ def _no_tracking_check(monkeypatch):
     monkeypatch.setattr(TrackingMonitor, "check", lambda self, now, setpoint, measured: None)
 
 
+def _no_master_watchdog(monkeypatch):
+    init = ArmSupervisor.__init__
+
+    def without_watchdog(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        self.watchdog = math.inf
+
+    monkeypatch.setattr(ArmSupervisor, "__init__", without_watchdog)
+
+
 @pytest.mark.parametrize("sabotage, found", [(_no_rate_limit, "stepped"), (_hold_in_fault, "a setpoint in FAULT"),
-                                             (_no_tracking_check, "off its setpoint")],
-                         ids=["no rate limit", "setpoints in FAULT", "no tracking check"])
+                                             (_no_tracking_check, "off its setpoint"),
+                                             pytest.param(_no_master_watchdog, "motion on a master sample",
+                                                          marks=pytest.mark.slow)],  # about 100 runs to find
+                         ids=["no rate limit", "setpoints in FAULT", "no tracking check", "no master watchdog"])
 def test_the_machine_catches_a_controller_that_breaks_its_contract(monkeypatch, sabotage, found):
     sabotage(monkeypatch)
-    report = run_controller_fuzz(60, STEPS)
+    report = run_controller_fuzz(150, STEPS)  # stops at the first failure
     assert report.failures and found in report.failures[0], report.failures
