@@ -159,6 +159,8 @@ class PsmCodec:
     # --- decoding -------------------------------------------------------------------
     def decode(self, msg: can.Message) -> Frame | str | None:
         """The frame in `msg`, None if it belongs to another arm, or a reject reason."""
+        if msg.is_error_frame:  # its id field is an error class, not a frame id
+            return "error_frame"
         frame_id = msg.arbitration_id
         kind = self._kind_of.get(frame_id)
         if kind is None or msg.is_extended_id:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.report import write_atomic
+from harness.atomic import write_atomic
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario
 

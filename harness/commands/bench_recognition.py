@@ -22,6 +22,7 @@ from rich.table import Table
 from controller.recognition.features import N_FEATURES
 from controller.recognition.model import SurgemeTransformer, load_model
 from controller.recognition.online import OnlineSurgemeClassifier
+from harness.atomic import write_atomic
 from harness.training.synthetic import synthetic_recordings
 from harness.training.trainer import TrainConfig, WindowBank, train_model
 
@@ -90,5 +91,5 @@ def run(args: argparse.Namespace) -> int:
                   f"{result['training']['windows_per_s']:.0f} windows/s ({windows} windows, "
                   f"{args.threads} threads, batch {config.batch_size})")
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
     return 0

@@ -31,8 +31,8 @@ from controller.bench import BenchError, DeviceOpenError, build_controller, load
 from controller.controller import Controller
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.psm_bus import PsmNotReady
+from harness.atomic import write_atomic
 from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
-from harness.report import write_atomic
 
 BENCH_DIR = Path(__file__).resolve().parent.parent / "benches"
 STATUS_EVERY = 1.0

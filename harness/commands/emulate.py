@@ -13,9 +13,15 @@ import argparse
 from pathlib import Path
 
 from controller.bench import dump_bench, load_bench
+from harness.atomic import write_atomic
 from harness.commands.controller import BENCH_DIR
-from harness.emulate import HANDS, EmulatedDvrk, EmulatePorts, Pacer, interrupt_on_sigterm
-from harness.report import write_atomic
+from harness.emulate import (
+    HANDS,
+    EmulatedDvrk,
+    EmulatePorts,
+    Pacer,
+    interrupt_on_sigterm,
+)
 
 BUNDLED = BENCH_DIR / "emulated.yaml"
 

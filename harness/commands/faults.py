@@ -6,10 +6,10 @@ import json
 import time
 from pathlib import Path
 
+from harness.atomic import write_atomic
 from harness.faults.matrix import matrix_json, print_matrix
 from harness.faults.run import run_fault
 from harness.faults.spec import FAULT_DIR, load_faults
-from harness.report import write_atomic
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

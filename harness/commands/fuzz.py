@@ -73,8 +73,6 @@ def _bus(args: argparse.Namespace) -> int:
         print(f"  decode outcomes: {_counts(report.outcomes)}")
         print(f"  client rejected: {_counts(report.client_rejected)}; bus errors {report.client_bus_errors}; "
               f"fresh states {report.client_states}")
-        print(f"  error frames PsmCodec.decode alone reads as data: {report.error_frames_decoded_as_data} "
-              "(the client drops error frames before decoding)")
         print(f"  violations: {_counts(report.violations)}")
         for line in report.examples:
             print(f"    {line}")

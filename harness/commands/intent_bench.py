@@ -30,6 +30,7 @@ from controller.ciac import CiacBlender, CiacConfig
 from controller.confidence import LinearRampConfidence
 from controller.intent import IntentEstimator
 from controller.surgeme import Surgeme
+from harness.atomic import write_atomic
 
 DISTANCES = (0.015, 0.030, 0.045, 0.060)
 DURATIONS = (0.8, 1.2, 1.6, 2.0)
@@ -153,7 +154,7 @@ def _run(args: argparse.Namespace) -> int:
     print("CiacBlender.step median (Push): " + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in blender.items()))
     if args.json:
         serialisable = {**result, "median_distance_m": {k: {str(f): v for f, v in d.items()} for k, d in med.items()}}
-        Path(args.json).write_text(json.dumps(serialisable, indent=2))
+        write_atomic(Path(args.json), json.dumps(serialisable, indent=2).encode())
     return 0 if result["nearer"] else 1
 
 

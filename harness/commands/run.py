@@ -10,7 +10,8 @@ import argparse
 import json
 from pathlib import Path
 
-from harness.report import result_table, write_atomic, write_report
+from harness.atomic import write_atomic
+from harness.report import result_table, write_report
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario
 from harness.suture.task import SutureTask

@@ -18,9 +18,22 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
-from controller.recognition.model import Architecture, ModelFileError, load_model, save_model
+from controller.recognition.model import (
+    Architecture,
+    ModelFileError,
+    load_model,
+    save_model,
+)
+from harness.atomic import write_atomic
 from harness.datasets import DatasetError
 from harness.training.crossval import run_folds
 from harness.training.data import load_dataset
@@ -143,4 +156,4 @@ def _write_json(report: dict[str, Any], *paths: Path) -> None:
     for path in paths:
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text + "\n")
+            write_atomic(path, (text + "\n").encode())

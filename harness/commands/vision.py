@@ -34,9 +34,19 @@ from controller import kinematics, markers, registration
 from controller.registration import keydot_in_psm1
 from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel
+from harness.atomic import write_atomic
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
-from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, RenderedFrame, ScenePoses
-from harness.emulators.endoscope_faults import CoverTarget, EndoscopeFaults, FaultyEndoscope
+from harness.emulators.endoscope import (
+    EmulatedEndoscope,
+    EndoscopeConfig,
+    RenderedFrame,
+    ScenePoses,
+)
+from harness.emulators.endoscope_faults import (
+    CoverTarget,
+    EndoscopeFaults,
+    FaultyEndoscope,
+)
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.rig import aim_joints
 from harness.runner import PSM2_PARK
@@ -261,7 +271,7 @@ def bench(frames: int, seed: int) -> dict:
 def _write(path: Path | None, figures: dict) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(figures, indent=2) + "\n")
+        write_atomic(path, (json.dumps(figures, indent=2) + "\n").encode())
         print(f"wrote {path}")
 
 

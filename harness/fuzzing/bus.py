@@ -127,7 +127,6 @@ class BusFuzzReport:
     client_rejected: Counter = field(default_factory=Counter)
     client_bus_errors: int = 0
     client_states: int = 0
-    error_frames_decoded_as_data: int = 0  # PsmCodec.decode alone does not look at is_error_frame
     violations: Counter = field(default_factory=Counter)  # by kind
     examples: list[str] = field(default_factory=list)
 
@@ -224,8 +223,10 @@ def _check_decode(report: BusFuzzReport, codec: PsmCodec, arm: int, mutation: st
     except Exception as error:  # noqa: BLE001
         report.violation("exception", f"PsmCodec.decode raised {type(error).__name__}: {error} on {mutation} {msg}")
         return
-    if mutation == "error_frame":  # the client drops these before decoding
-        report.error_frames_decoded_as_data += isinstance(got, tuple)
+    if mutation == "error_frame":  # its id is an error class: never a frame of this arm
+        report.outcomes[got if isinstance(got, str) else "decoded"] += 1
+        if got != "error_frame":
+            report.violation("error_frame_as_data", f"PsmCodec.decode read an error frame as {got!r}: {msg}")
         return
     expected = reference_decode(arm, msg)
     report.outcomes["ignored" if got is None else got if isinstance(got, str) else got[0]] += 1

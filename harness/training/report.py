@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from controller.recognition.model import CLASSES  # noqa: E402
+from harness.atomic import atomic_path  # noqa: E402
 
 
 def _pct(value: float | None) -> str:
@@ -42,7 +43,8 @@ def confusion_png(summary: dict[str, Any], path: str | os.PathLike[str], title: 
         ax.set_ylabel("true")
         ax.set_title(f"{name}: accuracy {_pct(summary[key[name]])}")
     figure.suptitle(f"{title} ({summary['windows']} steps, rows in %)")
-    figure.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        figure.savefig(tmp, dpi=120, format="png")
     plt.close(figure)
 
 
