@@ -27,7 +27,7 @@ def _short_scenario(tmp_path, seconds):
 def test_dataset_command_writes_recordings_the_reader_reads_back(tmp_path, capsys):
     out = tmp_path / "ds"
     code = main(["dataset", "--operator", "novice", "--recordings", "2", "--seed", "5", "--throws", "1",
-                 "--scenario", str(_short_scenario(tmp_path, 0.5)), "--out", str(out)])
+                 "--scenario", str(_short_scenario(tmp_path, 0.5)), "--keep-incomplete", "--out", str(out)])
     assert code == 1 and "not completed" in capsys.readouterr().err  # cut short on purpose
     recordings = read_stitches_folder(out)
     assert [r.name for r in recordings] == ["Suture_Novice0005", "Suture_Novice0006"]
@@ -37,6 +37,14 @@ def test_dataset_command_writes_recordings_the_reader_reads_back(tmp_path, capsy
     manifest = json.loads((out / "dataset.json").read_text())
     assert [e["seed"] for e in manifest["recordings"]] == [5, 6] and manifest["folder_recordings"] == 2
     assert not np.array_equal(recordings[0].kinematics, recordings[1].kinematics)  # seeds differ
+
+
+def test_dataset_leaves_out_sutures_that_ran_out_of_time(tmp_path, capsys):
+    out = tmp_path / "ds"
+    code = main(["dataset", "--operator", "novice", "--recordings", "1", "--throws", "1", "--time-limit", "0.3",
+                 "--out", str(out)])
+    assert code == 2 and "no recording completed: Suture_Novice1001" in capsys.readouterr().err
+    assert not list(out.glob("*.txt"))
 
 
 def test_study_suture_on_tiny_runs_writes_the_report(tmp_path, capsys):

@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes")
     parser.add_argument("--throws", type=int, help="throws per recording (default: the scenario's)")
     parser.add_argument("--scenario", default="four-throw-suture")
+    parser.add_argument("--time-limit", type=float, help="s of simulated time per recording (default: the scenario's)")
+    parser.add_argument("--keep-incomplete", action="store_true",
+                        help="also write recordings that ran out of time (default: only completed sutures)")
     parser.set_defaults(func=main)
 
 
@@ -74,12 +77,15 @@ def to_recording(operator: str, seed: int, kinematics: Any, labels: Any) -> Reco
     return Recording(name, operator.capitalize(), f"{seed:04d}", kin, surgeme_labels(labels), np.arange(len(kin)))
 
 
-def record(job: tuple[str, str, int, int | None]) -> dict[str, Any]:
+def record(job: tuple[str, str, int, int | None, float | None]) -> dict[str, Any]:
     """One traditional-teleoperation suture: its 20 Hz kinematics and labels and its figures."""
     from harness.suture.runner import run_suture
 
-    scenario, operator, seed, throws = job
-    result = run_suture(load_scenario(scenario), seed, controller="traditional", skill=operator, throws=throws)
+    name, operator, seed, throws, time_limit = job
+    scenario = load_scenario(name)
+    if time_limit is not None:
+        scenario = scenario.model_copy(update={"time_limit": time_limit})
+    result = run_suture(scenario, seed, controller="traditional", skill=operator, throws=throws)
     return {"name": recording_name(operator, seed), "operator": operator, "seed": seed, "kinematics": result.kinematics_20hz,
             "labels": result.labels_20hz, "completed": bool(result.completed),
             "throws_completed": int(result.throws_completed), "sim_time_s": float(result.sim_time_s),
@@ -119,25 +125,34 @@ def main(args: argparse.Namespace) -> int:
     if args.recordings < 1:
         print(f"error: --recordings must be at least 1, got {args.recordings}", file=sys.stderr)
         return 2
-    jobs = [(args.scenario, args.operator, args.seed + i, args.throws) for i in range(args.recordings)]
+    jobs = [(args.scenario, args.operator, args.seed + i, args.throws, args.time_limit)
+            for i in range(args.recordings)]
     try:
         load_scenario(args.scenario)  # a clear error now rather than in every worker
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     entries: list[dict[str, Any]] = []
+    incomplete: list[str] = []
 
     def done(job: tuple, run: dict[str, Any]) -> None:  # written as each run ends: a long job keeps its part
-        entries.append(write_run(args.out, run))
+        if run["completed"] or args.keep_incomplete:
+            entries.append(write_run(args.out, run))
+        if not run["completed"]:
+            incomplete.append(run["name"])
         print(f"{run['name']}: {'completed' if run['completed'] else 'NOT completed'}, "
               f"{run['throws_completed']} throws, {run['sim_time_s']:.1f} s simulated, "
               f"{len(run['labels'])} rows, {run['real_time_factor']:.2f}x real time", flush=True)
 
     try:
         run_jobs(record, jobs, args.jobs, on_done=done)
-        manifest = write_manifest(args.out, entries, {"operator": args.operator, "controller": "traditional",
+        if not entries:
+            raise DatasetError(f"no recording completed: {', '.join(incomplete)} (--keep-incomplete writes them)")
+        entries.sort(key=lambda e: e["seed"])
+        write_manifest(args.out, entries, {"operator": args.operator, "controller": "traditional",
                                                       "scenario": args.scenario, "throws": args.throws,
-                                                      "seeds": [j[2] for j in jobs]})
+                                                      "seeds": [j[2] for j in jobs], "time_limit": args.time_limit,
+                                                      "incomplete": incomplete})
     except (DatasetError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -145,7 +160,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"wrote {len(entries)} recordings ({rows} rows at 20 Hz, {rows / 20:.0f} s) to {args.out}/, "
           "each read back bit for bit by the STITCHES reader")
     print(f"train with: ciac-harness train --dataset stitches:{args.out} --folds {min(5, len(entries))} --out MODEL_DIR")
-    incomplete = [e["file"] for e in entries if not e["completed"]]
     if incomplete:
-        print(f"warning: not completed (written with the throws done): {', '.join(incomplete)}", file=sys.stderr)
+        what = "written with the throws done" if args.keep_incomplete else "left out"
+        print(f"warning: not completed ({what}): {', '.join(sorted(incomplete))}", file=sys.stderr)
     return 0 if not incomplete else 1

@@ -55,6 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     suture.add_argument("--quick", action="store_true", help="a small version: 3 novices, one throw each")
     suture.add_argument("--first-seed", type=int, default=1, help="participants take consecutive seeds from here")
     suture.add_argument("--scenario", default="four-throw-suture")
+    suture.add_argument("--time-limit", type=float, help="s of simulated time per suture (default: the scenario's)")
     suture.add_argument("--model", type=Path, help="recogniser for C-IAC (.srm), trained on a non-participant")
     suture.add_argument("--jobs", type=int, default=1, help="parallel processes")
     suture.add_argument("--out", type=Path, default=Path("reports/study-suture"), help="report folder")
@@ -106,7 +107,7 @@ def main_suture(args: argparse.Namespace) -> int:
         if args.throws is not None and args.throws < 1:
             raise ValueError(f"--throws must be at least 1, got {args.throws}")
         jobs = suture_jobs(args.scenario, people, args.model, counts["throws"],
-                           args.out / "runs" if args.keep_runs else None)
+                           args.out / "runs" if args.keep_runs else None, args.time_limit)
     except (ValueError, OSError) as exc:  # ModelFileError is a ValueError; a missing file an OSError
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -7,7 +7,7 @@ to debug, and what the tests use).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
 
 J = TypeVar("J")
@@ -17,19 +17,22 @@ R = TypeVar("R")
 def run_jobs(fn: Callable[[J], R], jobs: Sequence[J], processes: int = 1,
              on_done: Callable[[J, R], None] | None = None) -> list[R]:
     """`[fn(job) for job in jobs]`, spread over `processes` worker processes; `on_done` as each
-    result is collected (in job order), e.g. to print progress."""
+    job finishes (in the order they finish, so one long run holds back no other's progress)."""
     if processes < 1:
         raise ValueError(f"--jobs must be at least 1, got {processes}")
-    results: list[R] = []
     if processes == 1 or len(jobs) <= 1:
+        results: list[R] = []
         for job in jobs:
             results.append(fn(job))
             if on_done is not None:
                 on_done(job, results[-1])
         return results
     with ProcessPoolExecutor(max_workers=min(processes, len(jobs))) as pool:
-        for job, result in zip(jobs, pool.map(fn, jobs)):
-            results.append(result)
+        futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+        done: dict[int, R] = {}
+        for future in as_completed(futures):
+            i = futures[future]
+            done[i] = future.result()
             if on_done is not None:
-                on_done(job, result)
-    return results
+                on_done(jobs[i], done[i])
+    return [done[i] for i in range(len(jobs))]

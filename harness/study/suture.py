@@ -39,6 +39,7 @@ class SutureJob:
     model: str | None
     throws: int | None
     out_dir: str | None
+    time_limit: float | None = None
 
 
 def roster(novices: int = 7, intermediates: int = 1, experts: int = 1, first_seed: int = 1) -> list[Participant]:
@@ -55,10 +56,10 @@ def roster(novices: int = 7, intermediates: int = 1, experts: int = 1, first_see
 
 
 def suture_jobs(scenario: str, participants: list[Participant], model: Path | None, throws: int | None,
-                out_dir: Path | None) -> list[SutureJob]:
+                out_dir: Path | None, time_limit: float | None = None) -> list[SutureJob]:
     """One job per participant and controller (traditional first)."""
     return [SutureJob(scenario, p, c, None if model is None else str(model), throws,
-                      None if out_dir is None else str(out_dir / f"{p.name}-{c}"))
+                      None if out_dir is None else str(out_dir / f"{p.name}-{c}"), time_limit)
             for p in participants for c in CONTROLLERS]
 
 
@@ -82,7 +83,10 @@ def run_suture_job(job: SutureJob) -> dict[str, Any]:
     from harness.suture.runner import run_suture
 
     p = job.participant
-    result = run_suture(load_scenario(job.scenario), p.seed, controller=job.controller, skill=p.skill,
+    scenario = load_scenario(job.scenario)
+    if job.time_limit is not None:
+        scenario = scenario.model_copy(update={"time_limit": job.time_limit})
+    result = run_suture(scenario, p.seed, controller=job.controller, skill=p.skill,
                         out_dir=None if job.out_dir is None else Path(job.out_dir),
                         model=None if job.model is None else Path(job.model), throws=job.throws)
     kinematics = np.asarray(result.kinematics_20hz, dtype=float)
