@@ -75,7 +75,7 @@ def test_needle_passage_and_handoff_between_the_jaws(world):
 
     needle.update(0.0, {1: psm1_at(-0.05), 2: park2}, jaws)
     assert needle.holder == 1 and not needle.inserted
-    needle.update(0.1, {1: psm1_at(0.05), 2: park2}, jaws)
+    needle.update(0.1, {1: psm1_at(0.15), 2: park2}, jaws)
     assert needle.inserted and np.linalg.norm(needle.entry_point - throw.entry) < 0.002
     needle.update(0.2, {1: psm1_at(world.push_angle), 2: park2}, jaws)
     assert needle.emerged and abs(needle.exit_point[0] - throw.exit[0]) < 1e-6

@@ -12,9 +12,10 @@ working one). The holding right hand is kept steady above the tissue: its drift 
 the wound and in height is corrected, sliding along the wound is not.
 
 `assisted` is an operator trained with C-IAC (the paper's participants trained eight
-sessions on the system): it holds the orientation pedal in Positioning and Push (C-IAC's
-needle-plane alignment) and, since Positioning holds the height at the touching height,
-goes straight for the entry mark instead of hovering above it first. Nothing else in the
+sessions on the system): once the needle plane looks roughly right it holds the
+orientation pedal (C-IAC's needle-plane alignment) for the rest of Positioning and in
+Push, and, since Positioning holds the height at the touching height, goes for the entry
+mark without stopping above it first. Nothing else in the
 model depends on the controller. `surgeme` is the ground truth of the current tick.
 """
 from __future__ import annotations
@@ -29,6 +30,7 @@ from harness.operators.min_jerk import fitts_duration
 from harness.operators.skill import SutureSkill
 from harness.suture.hand import Hand, rotation_between
 from harness.suture.perception import Display
+from harness.suture.needle import PIERCE_DEPTH
 from harness.suture.world import PRESS, SutureWorld
 
 OPEN, CLOSED = 0.6, 0.0  # gripper angles, rad
@@ -49,6 +51,7 @@ class View:
     holder: int
     needle_tip: np.ndarray
     needle_grasp: np.ndarray
+    inserted: bool  # through the tissue at this throw's entry mark (a stab elsewhere is not)
     emerged: bool
     extracted: bool
 
@@ -101,7 +104,9 @@ class SutureOperator:
         self._placed = False  # Hand-off: the right tool has reached the spot
         pause = self.rng.exponential(s.hesitation_mean) if self.rng.random() < s.hesitation_probability else 0.0
         self._next_decision = max(self._next_decision, now + pause)
-        self.hands[1].pedal = self.assisted and self.stage in ("position", "push")
+        self.hands[1].pedal = self.assisted and self.stage == "push"
+        if self.stage == "push":
+            self._push_start_rotation = self.hands[1].rotation_at(now)
 
     def _advance(self, now: float) -> None:
         self.step += 1
@@ -176,21 +181,26 @@ class SutureOperator:
         s = self.skill
         throw = self.world.throws[self.throw - 1]
         entry = self.world.to_world(throw.entry)
-        if self.phase == "start" and self.assisted:
-            self.phase = "touch"
-        touching = self.phase == "touch"
-        aim = entry - np.array([0.0, 0.0, PRESS]) if touching else entry + np.array([0.0, 0.0, s.hover])
-        contact = self._height(view.needle_tip) <= 0.0003
-        tip = self.display.point("needle_tip", now, view.needle_tip, aim, contact=contact)
+        if self.phase == "touch" and self._height(view.needle_tip) < -PIERCE_DEPTH and not view.inserted:
+            self.phase, self._dwell_until = "approach", None  # in the tissue off the mark: lift it out
         axis, angle = rotation_between(self.display.rotation(now, view.T_world_tool[1][:3, :3]),
                                        self.world.R_world(throw.R_insert))
-        error = aim - tip
+        hover = entry + np.array([0.0, 0.0, s.hover])
         if angle > (1.5 if self.phase in ("approach", "touch") else 1.0) * s.orientation_tolerance:
             self._dwell_until = None
+            error = hover - self.display.point("needle_tip", now, view.needle_tip, hover)
             self._reach(now, 1, error if self.phase == "start" else np.zeros(3), first=self.phase == "start",
                         axis=axis, angle=angle)
-            self.phase = "touch" if self.assisted else "orient"
+            self.phase = "orient"
+            self.hands[1].pedal = False
             return
+        if self.assisted and self.phase in ("start", "orient"):
+            self.phase = "touch"  # coarsely aligned by hand: the pedal does the rest, the height is held
+        self.hands[1].pedal = self.assisted and self.phase == "touch"
+        touching = self.phase == "touch"
+        aim = entry - np.array([0.0, 0.0, PRESS]) if touching else hover
+        contact = self._height(view.needle_tip) <= 0.0003
+        error = aim - self.display.point("needle_tip", now, view.needle_tip, aim, contact=contact)
         lateral = error - (error @ self._up) * self._up
         reached = (contact and float(np.linalg.norm(lateral)) <= s.reach.tolerance) if touching else \
             float(np.linalg.norm(error)) <= s.reach.tolerance
@@ -233,13 +243,15 @@ class SutureOperator:
         self.phase = "pushing"
 
     def _pull(self, now: float, view: View) -> None:
-        """The CHENA lets go (the needle stays in the tissue), the left jaw takes the emerged tip
-        and draws the needle out along the pull direction; the right tool is kept steady."""
+        """The CHENA lets go (the needle stays in the tissue) and the right wrist turns back; the
+        left jaw takes the emerged tip and draws the needle out along the pull direction; the
+        right tool is kept steady."""
         self._hold(now, view)
         left, tip2 = self.hands[2], view.T_world_tool[2][:3, 3]
         if self.phase == "start":
             self.hands[1].grip(now, OPEN, self.skill.grip_time)
             left.grip(now, OPEN, self.skill.grip_time)
+            self._unwind(now)
             self.phase = "reach"
         if self.phase == "reach" and self._free(now, 2):
             error = self.display.point("needle_tip", now, view.needle_tip, tip2) - tip2
@@ -263,6 +275,14 @@ class SutureOperator:
                 self._advance(now)
             else:
                 self._draw(now, 0.01)
+
+    def _unwind(self, now: float) -> None:
+        """With the needle let go, turn the right wrist back by what it turned in the push: by
+        feel (proprioception), not by sight, so a tool that the alignment still turns is no
+        reason to turn further (this keeps the wrist joints in their range)."""
+        hand = self.hands[1]
+        axis, angle = rotation_between(hand.rotation_at(now), self._push_start_rotation)
+        self._reach(now, 1, np.zeros(3), first=True, axis=hand.R_world_hand @ axis, angle=angle)
 
     def _draw(self, now: float, distance: float) -> None:
         d = self.world.T_world_task[:3, :3] @ PULL_DIRECTION * distance

@@ -123,6 +123,10 @@ class Hand:
                              self.R_hand_world @ np.asarray(displacement_world, dtype=float) / self.scale,
                              axis, float(angle), lever)
 
+    def rotation_at(self, now: float) -> np.ndarray:
+        """The wrist's rotation (hand base frame) at `now`, tremor apart."""
+        return self.motion.at(now)[2] if self.motion is not None else self.rotation
+
     def grip(self, now: float, angle: float, duration: float) -> None:
         self._grip = (now, duration, self.gripper_at(now), angle)
 

@@ -11,7 +11,8 @@ pi - beta of arc ahead of the grasp, the back end beta behind it.
 State, updated from the ground-truth tool poses and jaw angles (not a pybullet body):
 - held by PSM1 (the CHENA) or PSM2 (the needle driver), rigid in its holder's jaw, or,
   once inserted, by the tissue alone when the CHENA opens (it then stays where it is);
-- the tip entering the tissue (z < 0 in the task frame) within `entry_radius` of the
+- the tip piercing the tissue (deeper than `PIERCE_DEPTH` below z = 0 in the task frame:
+  shallower, the tissue only dimples under it) within `entry_radius` of the
   throw's entry mark marks the insertion point (elsewhere it is a stab, recorded), the
   tip rising out of it again at least `entry_radius` away marks the exit point (emerged;
   nearer, the needle was only withdrawn);
@@ -36,6 +37,8 @@ JAW_OPEN = 0.35
 TISSUE = 0
 #: the tip counts as out of the tissue again this far above the surface (m)
 SURFACE_MARGIN = 0.0005
+#: the tissue dimples under the tip this deep before the tip pierces it (m)
+PIERCE_DEPTH = 0.001
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,7 @@ class Needle:
         self.T_world_needle = (self.T_jaw_needle if self.holder == TISSUE
                                else T_world_tip[self.holder] @ self.T_jaw_needle)
         tip = self.tip_task()
-        below = tip[2] < 0.0
+        below = tip[2] < -PIERCE_DEPTH
         out = tip[2] > SURFACE_MARGIN  # out of the tissue again (hysteresis against tremor at the surface)
         if not self.inserted and below and not self._stabbing:
             if float(np.hypot(*(tip[:2] - self._entry_mark[:2]))) <= self.entry_radius:
@@ -133,7 +136,7 @@ class Needle:
             else:  # into the tissue away from the mark: a stab, not this throw's passage
                 self._stabbing = True
                 self.events.append(NeedleEvent(now, "stab", {"point": tip.tolist()}))
-        elif self._stabbing and out:
+        elif self._stabbing and not below:
             self._stabbing = False
         elif self.inserted and not self.emerged and out:
             if float(np.hypot(*(tip[:2] - self.entry_point[:2]))) >= self.entry_radius:

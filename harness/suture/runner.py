@@ -173,7 +173,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
             jaws = {arm: float(rig.emulated_psms[arm].true_joint_positions()[6]) for arm in ARMS}
             needle.update(now, T_tool, jaws)
             display.push(now, View(now, T_tool, jaws, needle.holder, needle.tip_world(), needle.grasp_world(),
-                                   needle.emerged, needle.extracted))
+                                   needle.inserted, needle.emerged, needle.extracted))
             if operator.surgeme == Surgeme.PUSH:
                 perp.append(perpendicularity_deg(world.T_task_world[:3, :3] @ T_tool[1][:3, :3]))
             if ticks % ROW_EVERY == 0:
