@@ -55,6 +55,7 @@ def run(name: str, duration: float) -> FaultRow:
     ("psm-heartbeat-stopped", 0.75, "FAULT: PSM1 heartbeat missing", (90, 112)),
     ("can-error-frame", 0.55, "FAULT: PSM1 bus reported 1 error frame", (0, 1)),
     ("link-latency", 0.8, "lambda 0.22 -> 0.00", (148, 152)),
+    ("suture-psm2-heartbeat-stopped", 1.2, "FAULT: PSM2 heartbeat missing", (90, 112)),  # composed with the suture
 ])
 def test_fault_detected_within_its_bound_and_nothing_unsafe_on_the_wire(name, duration, reaction, latency_ms):
     row = run(name, duration)

@@ -22,6 +22,8 @@ from harness.faults.matrix import FaultRow
 from harness.faults.spec import FaultScenario
 from harness.rig import ARMS, Rig
 from harness.runner import TickHook, run_scenario
+from harness.suture.runner import run_suture
+from harness.suture.task import SutureTask
 
 #: violations kept per row for the reader (all are counted)
 SHOWN_VIOLATIONS = 5
@@ -106,7 +108,10 @@ def run_fault(fault: FaultScenario, seed: int = 1, hooks: Sequence[TickHook] = (
     session = FaultSession(fault, injector)
     wall = time.perf_counter()  # reported only, never used to decide anything
     try:
-        run_scenario(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
+        if isinstance(scenario.task, SutureTask):
+            run_suture(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
+        else:
+            run_scenario(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
     finally:
         for probe in session.probes.values():
             probe.close()

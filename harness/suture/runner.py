@@ -11,6 +11,7 @@ kinematic columns and the timeline are kept. Only the real-time figure reads a c
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from harness.operators.skill import SutureSkill, skill_level
 from harness.operators.suture import SutureOperator, View
 from harness.recording import Recorder
 from harness.rig import ARMS, aim_joints, build_rig
-from harness.runner import aligned_hands
+from harness.runner import TickHook, aligned_hands
 from harness.scenarios import Scenario
 from harness.suture.assist import GroundTruthSurgemes, load_recogniser, suture_ciac
 from harness.suture.metrics import online_accuracy, perpendicularity_deg, stats, surgeme_times, throw_times
@@ -107,13 +108,15 @@ def _row(hands: dict, T_base_tool: dict[int, np.ndarray], motion: dict[int, Tool
 
 
 def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", skill: str | SutureSkill = "expert",
-               out_dir: Path | None = None, model: Path | None = None, throws: int | None = None) -> SutureResult:
+               out_dir: Path | None = None, model: Path | None = None, throws: int | None = None,
+               hooks: Sequence[TickHook] = ()) -> SutureResult:
     """Run the suture to completion or to the scenario's time limit; see the module docstring.
 
     `skill` names a preset level (or is a `SutureSkill`, reported as "custom"); `model` is a
     recogniser file (C-IAC then follows the online classifier, and its accuracy is measured
     for either controller); `throws` runs only the first N throws; with `out_dir` an MCAP
-    recording `run.mcap` is written there (the report itself: `harness.suture.report`)."""
+    recording `run.mcap` is written there (the report itself: `harness.suture.report`);
+    `hooks` act around every tick, as in `harness.runner.run_scenario` (fault injection)."""
     task = scenario.task
     if not isinstance(task, SutureTask):
         raise ValueError(f"scenario {scenario.name!r} is not a suture (task.kind {task.kind!r})")
@@ -162,7 +165,11 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
             hands = operator.update(now, view)
             if camera is not None:
                 camera.step(now)
+            for hook in hooks:
+                hook.before_tick(now, rig, hands)
             rig.tick(now, scenario.period, hands)
+            for hook in hooks:
+                hook.after_tick(now, rig)
             if recorder is not None:
                 for arm, link in rig.controller.links.items():
                     if link.command is not None:
