@@ -21,6 +21,6 @@ def test_quick_is_three_novices_one_throw():
     from harness.commands.study import _counts
 
     args = build_parser().parse_args(["study", "suture", "--quick", "--experts", "1"])
-    assert _counts(args) == {"novices": 3, "intermediates": 0, "experts": 1, "throws": 1}
+    assert _counts(args) == {"novices": 3, "intermediates": 0, "experts": 1, "throws": 1, "time_limit": 200.0}
     full = build_parser().parse_args(["study", "suture"])
-    assert _counts(full) == {"novices": 7, "intermediates": 1, "experts": 1, "throws": None}
+    assert _counts(full) == {"novices": 7, "intermediates": 1, "experts": 1, "throws": None, "time_limit": None}

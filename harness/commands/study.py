@@ -30,8 +30,8 @@ from harness.study.statistics import summarise_reaching, summarise_suture
 from harness.study.suture import SutureJob, roster, run_suture_job, suture_jobs, without_arrays
 from harness.study.tables import novice_tests, table_ii, table_iii
 
-QUICK = {"novices": 3, "intermediates": 0, "experts": 0, "throws": 1}
-FULL = {"novices": 7, "intermediates": 1, "experts": 1, "throws": None}
+QUICK = {"novices": 3, "intermediates": 0, "experts": 0, "throws": 1, "time_limit": 200.0}
+FULL = {"novices": 7, "intermediates": 1, "experts": 1, "throws": None, "time_limit": None}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,10 +52,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     suture.add_argument("--intermediates", type=int, help=f"default {FULL['intermediates']} (0 with --quick)")
     suture.add_argument("--experts", type=int, help=f"default {FULL['experts']} (0 with --quick)")
     suture.add_argument("--throws", type=int, help="throws per suture (default: the scenario's; 1 with --quick)")
-    suture.add_argument("--quick", action="store_true", help="a small version: 3 novices, one throw each")
+    suture.add_argument("--quick", action="store_true",
+                        help="a small version: 3 novices, one throw each, at most 200 s simulated per suture")
     suture.add_argument("--first-seed", type=int, default=1, help="participants take consecutive seeds from here")
     suture.add_argument("--scenario", default="four-throw-suture")
-    suture.add_argument("--time-limit", type=float, help="s of simulated time per suture (default: the scenario's)")
+    suture.add_argument("--time-limit", type=float,
+                        help="s of simulated time per suture (default: the scenario's; 200 with --quick)")
     suture.add_argument("--model", type=Path, help="recogniser for C-IAC (.srm), trained on a non-participant")
     suture.add_argument("--jobs", type=int, default=1, help="parallel processes")
     suture.add_argument("--out", type=Path, default=Path("reports/study-suture"), help="report folder")
@@ -81,7 +83,7 @@ def main_reaching(args: argparse.Namespace) -> int:
     return 0
 
 
-def _counts(args: argparse.Namespace) -> dict[str, int | None]:
+def _counts(args: argparse.Namespace) -> dict[str, int | float | None]:
     base = QUICK if args.quick else FULL
     return {k: base[k] if getattr(args, k) is None else getattr(args, k) for k in base}
 
@@ -107,7 +109,7 @@ def main_suture(args: argparse.Namespace) -> int:
         if args.throws is not None and args.throws < 1:
             raise ValueError(f"--throws must be at least 1, got {args.throws}")
         jobs = suture_jobs(args.scenario, people, args.model, counts["throws"],
-                           args.out / "runs" if args.keep_runs else None, args.time_limit)
+                           args.out / "runs" if args.keep_runs else None, counts["time_limit"])
     except (ValueError, OSError) as exc:  # ModelFileError is a ValueError; a missing file an OSError
         print(f"error: {exc}", file=sys.stderr)
         return 2
