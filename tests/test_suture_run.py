@@ -4,6 +4,9 @@ the paper's order, the needle through the tissue and back in the CHENA, the metr
 arrays the dataset and study build on, C-IAC's needle-plane alignment, and the classifier path."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -13,6 +16,7 @@ from controller.recognition.model import SurgemeTransformer, save_model
 from controller.surgeme import Surgeme
 from harness.operators.skill import SKILLS, SutureSkill
 from harness.scenarios import Scenario, load_scenario
+from harness.suture.report import write_suture_run_report
 from harness.suture.runner import ROW_EVERY, run_suture
 
 EXPERT = SKILLS["expert"]
@@ -29,8 +33,9 @@ def _scenario(time_limit: float = 60.0) -> Scenario:
 
 
 @pytest.fixture(scope="module")
-def one_throw():
-    return run_suture(_scenario(), seed=3, controller="traditional", skill=QUICK, throws=1)
+def one_throw(tmp_path_factory):
+    out = tmp_path_factory.mktemp("one_throw")
+    return run_suture(_scenario(), seed=3, controller="traditional", skill=QUICK, throws=1, out_dir=out)
 
 
 def test_one_throw_completes_with_every_surgeme_in_order(one_throw):
@@ -102,3 +107,11 @@ def test_same_seed_same_run_bit_for_bit(one_throw, tmp_path):
     assert n == 20 and again.total_time_s is None and not again.completed
     assert np.array_equal(again.kinematics_20hz, one_throw.kinematics_20hz[:n])
     assert len(again.command_digest) == 64 and (tmp_path / "run.mcap").stat().st_size > 0
+
+
+def test_the_report_folder_holds_the_summary_the_figures_and_the_recording(one_throw):
+    out = write_suture_run_report(one_throw, Path(one_throw.recording).parent)
+    summary = (out / "summary.md").read_text()
+    assert f"{one_throw.total_time_s:.1f}" in summary
+    assert (out / "timeline.png").stat().st_size > 10_000 and (out / "run.mcap").exists()
+    assert json.loads((out / "result.json").read_text())["throws_completed"] == 1

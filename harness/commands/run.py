@@ -49,7 +49,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _suture(args: argparse.Namespace, scenario, out: Path) -> int:
     from harness.suture.report import result_table as suture_table
-    from harness.suture.report import write_suture_report
+    from harness.suture.report import write_suture_run_report
     from harness.suture.runner import run_suture
 
     if args.model is not None and not args.model.is_file():
@@ -62,7 +62,7 @@ def _suture(args: argparse.Namespace, scenario, out: Path) -> int:
     except ValueError as error:
         print(f"error: {error}")
         return 2
-    write_suture_report(result, out)
+    write_suture_run_report(result, out)
     print(suture_table(result))
     print(f"\n{result.sim_time_s:.1f} s simulated in {result.wall_time_s:.1f} s wall "
           f"({result.real_time_factor:.2f}x real time); report in {out}/")

@@ -7,7 +7,6 @@ tips' paths seen from above with the entry and exit marks.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import matplotlib
@@ -18,7 +17,7 @@ import numpy as np  # noqa: E402
 
 from controller.surgeme import Surgeme  # noqa: E402
 from harness.recording import read_messages  # noqa: E402
-from harness.report import write_atomic  # noqa: E402
+from harness.atomic import atomic_path, write_atomic  # noqa: E402
 from harness.suture.runner import SutureResult  # noqa: E402
 
 #: the paper's Table III (novices: traditional, C-IAC), for the summary
@@ -80,13 +79,12 @@ def _plot(result: SutureResult, path: Path) -> None:
     top.set_aspect("equal", adjustable="datalim")
     top.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-    os.replace(tmp, path)
 
 
-def write_suture_report(result: SutureResult, out_dir: Path) -> Path:
+def write_suture_run_report(result: SutureResult, out_dir: Path) -> Path:
     """Write summary.md, result.json and timeline.png into `out_dir`; returns the folder."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(out_dir / "result.json", json.dumps(result.to_json(), indent=2).encode())
