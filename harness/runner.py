@@ -17,13 +17,11 @@ import numpy as np
 
 from controller import kinematics
 from controller.alignment import aligned_master_rotation
-from controller.ciac import CiacBlender, CiacConfig
-from controller.ciac_assist import CiacAssistance
-from controller.confidence import BetaConfidence, LinearRampConfidence
 from controller.registration import keydot_in_psm1
 from controller.teleop import R_CAMERA_MASTER
 from firmware_io.psm_bus import PsmNotReady
 from firmware_io.sigma7 import Sigma7State
+from harness.ciac_wiring import psm1_ciac
 from harness.emulators.camera_link import LockstepCamera
 from harness.emulators.latency import DelayLine, LinkImpairment
 from harness.experimenter import ReachingExperimenter
@@ -127,34 +125,6 @@ def _entry_points_task(scenario: Scenario) -> list[np.ndarray]:
     return points
 
 
-def _ciac(scenario: Scenario, rig: Rig, experimenter: ReachingExperimenter) -> CiacAssistance:
-    """C-IAC on PSM1 with the scenario's settings (the Push paradigm, lambda ramp per trial)."""
-    settings = scenario.ciac
-    config = CiacConfig(
-        entry_points=tuple(tuple(p) for p in _entry_points_task(scenario)),
-        workspace_lo=settings.workspace_lo,
-        workspace_hi=settings.workspace_hi,
-        positioning_height=settings.positioning_height,
-        handoff_height=settings.handoff_height,
-        pull_height=settings.pull_height,
-        dt=scenario.period,
-        L1=settings.L1,
-        L2=settings.L2,
-        lead=settings.lead,
-        frame_timeout=None if settings.confidence == "ramp" else 0.1,
-        frame_period=1.0 / scenario.endoscope.camera.rate_hz,
-    )
-    if settings.confidence == "ramp":
-        confidence = LinearRampConfidence(settings.ramp_duration, settings.lam_max)
-    else:
-        if not scenario.endoscope.enabled:
-            raise ValueError("the Beta confidence needs the endoscope: set endoscope.enabled in the scenario")
-        confidence = BetaConfidence(settings.beta_window, settings.beta_w1, settings.beta_w0, 1.0, 1.0,
-                                    settings.lam_max)
-    T_psm_task = np.linalg.inv(scenario.scene.T_world_psm(1)) @ scenario.scene.T_world_task
-    return CiacAssistance(CiacBlender(config, confidence), T_psm_task, experimenter, rig.controller.links[1].mapping)
-
-
 def _goals(scenario: Scenario) -> tuple[list[Goal], list[tuple[int, float]]]:
     """The operator's goals and, for each entry point, (goal index, distance from start)."""
     task = scenario.task
@@ -188,7 +158,9 @@ def run_scenario(
                                     seed=seed)
         experimenter = ReachingExperimenter(operator, {index for index, _ in timed})
         if controller == "ciac":
-            experimenter.assistance = rig.controller.assistance[1] = _ciac(scenario, rig, experimenter)
+            experimenter.assistance = rig.controller.assistance[1] = psm1_ciac(
+                scenario, rig, experimenter, _entry_points_task(scenario), scenario.ciac.positioning_height,
+                scenario.ciac.handoff_height)
         camera = LockstepCamera(scenario, rig, seed, recorder) if scenario.endoscope.enabled else None
         display: DelayLine[np.ndarray] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         tracker = ReachTracker(goals, scenario.task.tolerance)

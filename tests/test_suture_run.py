@@ -29,6 +29,7 @@ QUICK = EXPERT.model_copy(update={
 def _scenario(time_limit: float = 60.0) -> Scenario:
     scenario = load_scenario("four-throw-suture")
     return scenario.model_copy(update={"endoscope": scenario.endoscope.model_copy(update={"enabled": False}),
+                                       "ciac": scenario.ciac.model_copy(update={"confidence": "ramp"}),
                                        "time_limit": time_limit})
 
 

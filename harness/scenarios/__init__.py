@@ -83,6 +83,8 @@ class CiacSettings(BaseModel):
     handoff_height: float = 0.02
     pull_height: float = 0.01
     turn_rate: float = Field(0.5, gt=0, description="fastest autonomous turn of the needle-plane alignment, rad/s")
+    intent_backend: Literal["filterpy", "scalar"] = Field(
+        "filterpy", description="the intent Kalman filter: filterpy, or its per-axis scalar form (same to 1e-9 m)")
 
 
 class Scenario(BaseModel):
