@@ -13,6 +13,7 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 
 @contextlib.contextmanager
@@ -42,3 +43,13 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
     """Write `data` to `path` whole or not at all."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def save_png(figure: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+    """Write a matplotlib figure as a PNG whole or not at all, and close it."""
+    import matplotlib.pyplot as plt  # here: writers of data files need no matplotlib
+
+    with atomic_path(path) as tmp:
+        figure.savefig(tmp, dpi=dpi, format="png")
+    plt.close(figure)
+    return Path(path)

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from harness.atomic import atomic_path, write_atomic  # noqa: E402,F401 (write_atomic: re-exported for the commands)
+from harness.atomic import save_png, write_atomic  # noqa: E402
 from harness.recording import read_messages  # noqa: E402
 from harness.runner import RunResult  # noqa: E402
 
@@ -59,9 +59,7 @@ def _plot(recording: Path, result: RunResult, path: Path) -> None:
     height.set(xlabel="time (s)", ylabel="world z (mm)", title="Tool tip height")
     top.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def write_report(result: RunResult, out_dir: Path) -> Path:

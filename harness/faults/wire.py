@@ -118,8 +118,8 @@ class Replay(FrameMutation):
         return [frame] if old is None else [frame, old]
 
 
-class Reorder(FrameMutation):
-    """Frame k is held and written after frame k+1."""
+class _HoldOne(FrameMutation):
+    """Frame k is held back and goes out with frame k+1, as `release` puts them."""
 
     def __init__(self, start: float, count: int | None = 1) -> None:
         super().__init__(start, count)
@@ -128,12 +128,22 @@ class Reorder(FrameMutation):
     def __call__(self, now: float, frame: bytes) -> Chunks:
         if self._held is not None:
             held, self._held = self._held, None
-            return [frame, held]
+            return self.release(held, frame)
         return super().__call__(now, frame)
 
     def apply(self, now: float, frame: bytes) -> Chunks:
         self._held = frame
         return []
+
+    def release(self, held: bytes, frame: bytes) -> Chunks:
+        raise NotImplementedError
+
+
+class Reorder(_HoldOne):
+    """Frame k is held and written after frame k+1."""
+
+    def release(self, held: bytes, frame: bytes) -> Chunks:
+        return [frame, held]
 
 
 class StaleTimestamp(FrameMutation):
@@ -181,22 +191,11 @@ class Split(FrameMutation):
         return [] if rest is None else [rest]
 
 
-class Merge(FrameMutation):
+class Merge(_HoldOne):
     """Frame k held and written in the same send as frame k+1 (one read holds both)."""
 
-    def __init__(self, start: float, count: int | None = 1) -> None:
-        super().__init__(start, count)
-        self._held: bytes | None = None
-
-    def __call__(self, now: float, frame: bytes) -> Chunks:
-        if self._held is not None:
-            held, self._held = self._held, None
-            return [held + frame]
-        return super().__call__(now, frame)
-
-    def apply(self, now: float, frame: bytes) -> Chunks:
-        self._held = frame
-        return []
+    def release(self, held: bytes, frame: bytes) -> Chunks:
+        return [held + frame]
 
 
 class QueueSwing(FrameMutation):

@@ -1,12 +1,11 @@
 """The study report's figures: surgeme and lambda over time (the paper's Fig. 5(d, e)),
 tool-tip trajectories, per-surgeme time bars (Table III), per-entry-point bars (Table II).
 
-Every figure is rendered to memory and written with `write_atomic`, so a report folder
+Every figure is written with `harness.atomic.save_png`, so a report folder
 never holds a half-written PNG.
 """
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from controller.surgeme import Surgeme  # noqa: E402
-from harness.atomic import write_atomic  # noqa: E402
+from harness.atomic import save_png  # noqa: E402
 from harness.study.paper import TABLE_II, TABLE_III  # noqa: E402
 from harness.study.statistics import CONTROLLERS, SURGEME_ROWS  # noqa: E402
 
@@ -26,12 +25,8 @@ _NAMES = {"traditional": "Traditional", "ciac": "C-IAC"}
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
-    buffer = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    write_atomic(path, buffer.getvalue())
-    return path
+    return save_png(fig, path)
 
 
 def timeline_figure(run: dict[str, Any], path: Path) -> Path:

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 
 from controller.surgeme import Surgeme  # noqa: E402
 from harness.recording import read_messages  # noqa: E402
-from harness.atomic import atomic_path, write_atomic  # noqa: E402
+from harness.atomic import save_png, write_atomic  # noqa: E402
 from harness.suture.runner import SutureResult  # noqa: E402
 
 #: the paper's Table III (novices: traditional, C-IAC), for the summary
@@ -79,9 +79,7 @@ def _plot(result: SutureResult, path: Path) -> None:
     top.set_aspect("equal", adjustable="datalim")
     top.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def write_suture_run_report(result: SutureResult, out_dir: Path) -> Path:

@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from controller.recognition.model import CLASSES  # noqa: E402
-from harness.atomic import atomic_path  # noqa: E402
+from harness.atomic import save_png  # noqa: E402
 
 
 def _pct(value: float | None) -> str:
@@ -43,9 +43,7 @@ def confusion_png(summary: dict[str, Any], path: str | os.PathLike[str], title: 
         ax.set_ylabel("true")
         ax.set_title(f"{name}: accuracy {_pct(summary[key[name]])}")
     figure.suptitle(f"{title} ({summary['windows']} steps, rows in %)")
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=120, format="png")
-    plt.close(figure)
+    save_png(figure, path, dpi=120)
 
 
 def results_table(title: str, rows: list[tuple[str, dict[str, Any]]]) -> Table:
