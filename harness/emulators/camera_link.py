@@ -3,17 +3,19 @@
 The rendered frame (captured at its own timestamp) reaches the controller's
 `FrameSource` once the capture-to-controller latency has passed on the simulated clock,
 like the video pipeline of the lab. `DelayedFrames` is that `FrameSource`;
-`LockstepCamera` renders from the ground truth when a frame is due and feeds it.
+`LockstepCamera` renders from the ground truth when a frame is due and feeds it (with the
+scene's own occluders, such as the suture needle, drawn into every frame).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict
 from typing import TYPE_CHECKING
 
 from controller.controller import CameraInput
 from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel, Frame, NewestFrame
-from harness.emulators.endoscope import EmulatedEndoscope, ScenePoses
+from harness.emulators.endoscope import EmulatedEndoscope, Occluder, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FaultyEndoscope
 from harness.emulators.latency import DelayLine, LinkImpairment
 from harness.recording import Recorder
@@ -44,7 +46,8 @@ class DelayedFrames:
 class LockstepCamera:
     """The endoscope in a lock-step run: renders when a frame is due, delivers it late."""
 
-    def __init__(self, scenario: Scenario, rig: Rig, seed: int, recorder: Recorder | None = None) -> None:
+    def __init__(self, scenario: Scenario, rig: Rig, seed: int, recorder: Recorder | None = None,
+                 occluders: Sequence[Occluder | SceneOccluder] = ()) -> None:
         settings = scenario.endoscope
         model = CameraModel()
         if (settings.width, settings.height) != (model.width, model.height):
@@ -56,6 +59,7 @@ class LockstepCamera:
         self.scene = scenario.scene
         self.rig = rig
         self.recorder = recorder
+        self.occluders = tuple(occluders)
         rig.controller.camera = CameraInput(self.link, MarkerTracker(model))
 
     def step(self, now: float) -> None:
@@ -64,7 +68,7 @@ class LockstepCamera:
             rig = self.rig
             poses = ScenePoses(self.scene.T_world_task, rig.T_world_tip(1), rig.T_world_tip(2),
                                self.scene.T_world_psm(1)[:3, 3], self.scene.T_world_psm(2)[:3, 3])
-            rendered = self.endoscope.capture(now, poses)
+            rendered = self.endoscope.capture(now, poses, self.occluders)
             if rendered.frame is not None:
                 self.link.push(now, rendered.frame)
             if self.recorder is not None:

@@ -4,7 +4,8 @@ Each frame is drawn with OpenCV from the known camera model and the ground-truth
 (the runner takes them from the pybullet PSM world): the phantom with its ChArUco board,
 wound line and entry points (a static layer, cached while the camera and the task frame
 stay put), then, far to near, the instrument shafts (below their RCM: the body wall hides
-the rest), wrists and jaws as projected cylinders and the keydot plate on PSM1's CHENA, then any occluders. The camera's lens
+the rest), wrists and jaws as projected cylinders, the keydot plate on PSM1's CHENA and the
+pieces of any scene occluders (the suture needle), then any front occluders. The camera's lens
 distortion is applied geometrically while drawing (see `endoscope_draw`), so the image
 is what the calibrated camera would see. Image effects: exposure gain, Gaussian blur
 (the static layer once, the keydot's region every frame; instrument edges are
@@ -106,11 +107,15 @@ class ImageOutlines:
     board: np.ndarray
     keydot: np.ndarray | None
     now: float
+    view: tuple[float, float, float] = (0.01, np.inf, np.inf)  # near plane (m) and view pyramid of `clip_segment`
+
+    def to_camera(self, points_task: np.ndarray) -> np.ndarray:
+        """Task-frame points (N x 3) in the camera frame."""
+        return (self.T_camera_task[:3, :3] @ np.asarray(points_task, float).T).T + self.T_camera_task[:3, 3]
 
     def project_task(self, points_task: np.ndarray) -> np.ndarray:
         """Pixels of task-frame points (N x 3) lying in front of the camera."""
-        P = (self.T_camera_task[:3, :3] @ np.asarray(points_task, float).T).T + self.T_camera_task[:3, 3]
-        return self.camera.project(P)
+        return self.camera.project(self.to_camera(points_task))
 
 
 class Occluder(Protocol):
@@ -121,6 +126,17 @@ class Occluder(Protocol):
     color: tuple[int, int, int]
 
     def polygon(self, outlines: ImageOutlines) -> np.ndarray | None: ...
+
+
+class SceneOccluder(Protocol):
+    """Something among the instruments (the needle in a jaw): each of its pieces, a pixel
+    polygon with its camera-frame depth, is drawn in depth order with the instrument parts
+    (its colour takes the exposure like theirs) and hides the keydot when nearer than it."""
+
+    layer: Literal["scene"]
+    color: tuple[int, int, int]
+
+    def pieces(self, outlines: ImageOutlines) -> list[tuple[float, np.ndarray]]: ...
 
 
 @dataclass
@@ -174,7 +190,7 @@ class EmulatedEndoscope:
         """True when a frame is due at `now` (frame k at k / rate_hz)."""
         return now >= self._next_index / self.config.rate_hz - 1e-9
 
-    def capture(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder] = ()) -> RenderedFrame:
+    def capture(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
         """Render the frame due at `now`, keep it for `read()`, and move the schedule on."""
         rendered = self.render(now, poses, occluders)
         self._advance(now)
@@ -265,7 +281,7 @@ class EmulatedEndoscope:
             return _Item(float(corners[:, 2].mean()), plate_px, self._colors[PLATE_BACK]), marker_px, tilt
         return _Item(float(corners[:, 2].mean()), plate_px, None, "keydot", T_camera_print), marker_px, tilt
 
-    def render(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder] = ()) -> RenderedFrame:
+    def render(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
         """One frame at `now` (its capture time) from the ground-truth `poses`."""
         cam = self.camera
         T_camera_task = self.T_camera_world @ poses.T_world_task
@@ -280,7 +296,12 @@ class EmulatedEndoscope:
             if plate.color is None:  # its face is towards the camera: in front of the jaws it is mounted on
                 plate.depth = min(item.depth for item in tool1_parts[1:]) - 1e-4 if len(tool1_parts) > 1 else plate.depth
             items.append(plate)
-        outlines = ImageOutlines(cam, T_camera_task, self._board_px, marker_px, now)
+        outlines = ImageOutlines(cam, T_camera_task, self._board_px, marker_px, now, (0.01, *self._view_bounds))
+        gain = self.config.exposure
+        for occ in occluders:
+            if occ.layer == "scene":
+                color = tuple(min(255, round(v * gain)) for v in occ.color)
+                items += [_Item(depth, poly, color) for depth, poly in occ.pieces(outlines)]
         items.sort(key=lambda item: -item.depth)
         tissue = [_Item(np.inf, poly, occ.color) for occ in occluders if occ.layer == "tissue" and (poly := occ.polygon(outlines)) is not None]
         front = [_Item(-np.inf, poly, occ.color) for occ in occluders if occ.layer == "front" and (poly := occ.polygon(outlines)) is not None]

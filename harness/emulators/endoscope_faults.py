@@ -16,6 +16,7 @@ the renderer) and which faults were active; `log` keeps them all for the recordi
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Annotated, Literal, Union
 
@@ -25,7 +26,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from controller import markers
 from firmware_io.endoscope import Frame, NewestFrame
-from harness.emulators.endoscope import EmulatedEndoscope, FrameTruth, ImageOutlines, Occluder, RenderedFrame, ScenePoses
+from harness.emulators.endoscope import (
+    EmulatedEndoscope, FrameTruth, ImageOutlines, Occluder, RenderedFrame, SceneOccluder, ScenePoses,
+)
 
 _TISSUE, _GLOVE = (120, 135, 200), (110, 110, 115)
 
@@ -197,8 +200,9 @@ class FaultyEndoscope:
             self._random_cover = (left - 1, cover) if left > 1 else None
         return feed, covers
 
-    def capture(self, now: float, poses: ScenePoses) -> RenderedFrame:
-        """The frame due at `now`, after the faults active at `now`."""
+    def capture(self, now: float, poses: ScenePoses, scene: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
+        """The frame due at `now`, after the faults active at `now`; `scene` holds the scene's own
+        occluders (the needle), drawn in every rendered frame but not faults."""
         sequence = self.inner.sequence
         feed, random_covers = self._random_faults(sequence)
         feed = next((f.kind for f in self.faults.feed if f.active(now)), feed)
@@ -214,7 +218,7 @@ class FaultyEndoscope:
             skipped = self.inner.skip(now)
             rendered = RenderedFrame(None, replace(skipped.truth, dropped=True, faults=names + ("drop",)))
         else:
-            rendered = self.inner.capture(now, poses, occluders)
+            rendered = self.inner.capture(now, poses, [*occluders, *scene])
             rendered = RenderedFrame(rendered.frame, replace(rendered.truth, faults=names))
             self._last = rendered
         self.log.append(rendered.truth)

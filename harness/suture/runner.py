@@ -34,6 +34,7 @@ from harness.scenarios import Scenario
 from harness.suture.assist import GroundTruthSurgemes, load_recogniser, suture_ciac
 from harness.suture.metrics import online_accuracy, perpendicularity_deg, stats, surgeme_times, throw_times
 from harness.suture.needle import Needle
+from harness.suture.needle_view import NeedleView
 from harness.suture.task import SutureTask
 from harness.suture.world import SutureWorld
 
@@ -143,9 +144,10 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
         assist = None
         if controller == "ciac":
             assist = rig.controller.assistance[1] = suture_ciac(scenario, world, rig, source)
-        camera = LockstepCamera(scenario, rig, seed, recorder) if scenario.endoscope.enabled else None
-        display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         needle = Needle(world.needle, world.T_task_world, world.throws[0].entry, task.grasp_distance)
+        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=[NeedleView(needle)])
+                  if scenario.endoscope.enabled else None)
+        display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         T_psm_world = {arm: np.linalg.inv(scene.T_world_psm(arm)) for arm in ARMS}
         motion = {arm: ToolMotion() for arm in ARMS}
         perp: list[float] = []
