@@ -3,7 +3,10 @@
 It runs the bundled target-reaching scenario once with every link real and prints the
 real-time factor, the controller's `update()` median and p99, the time spent in the
 PSM emulators and pybullet alone, and the ratio of the whole run to that physics-only
-time. Figures are printed, never compared with a threshold.
+time. Then the floor of the real parts alone (`harness.speed_floor`): loopback TCP, the
+joint buses and pybullet with no logic around them, the real-time factor that floor
+bounds, and the µs per tick the harness's and controller's Python add on top. Figures
+are printed, never compared with a threshold.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ import numpy as np
 from harness.atomic import write_atomic
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario
+from harness.speed_floor import measure_floor
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,6 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scenario", default="target-reaching")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--floor-ticks", type=int, default=5000, help="ticks of the real-parts floor (0: skip it)")
     parser.set_defaults(func=main)
 
 
@@ -49,6 +54,9 @@ def main(args: argparse.Namespace) -> int:
         "physics_only_real_time_factor": result.sim_time_s / physics_total,
         "run_to_physics_ratio": result.wall_time_s / physics_total,
     }
+    if args.floor_ticks > 0:
+        figures.update(measure_floor(args.floor_ticks))
+        figures["logic_us_per_tick"] = result.wall_time_s / result.ticks * 1e6 - figures["floor_total_us"]
     for key, value in figures.items():
         print(f"{key:32s} {value:.3f}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.json:
