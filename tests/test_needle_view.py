@@ -8,7 +8,11 @@ from scipy.spatial.transform import Rotation
 from controller import markers
 from firmware_io.endoscope import CameraModel
 from harness.commands.vision import park_joints, view_joints
+from harness.emulators.camera_link import LockstepCamera
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ImageOutlines, ScenePoses
+from harness.rig import build_rig
+from harness.runner import _start_joints, _to_world
+from harness.scenarios import load_scenario
 from harness.scene import Scene
 from harness.suture.needle import Needle, NeedleGeometry
 from harness.suture.needle_view import STEEL, NeedleView, above, in_view
@@ -150,3 +154,24 @@ def test_rendering_twice_gives_identical_images() -> None:
     b = _endoscope().capture(0.0, POSES, [view]).frame.image
     assert a.tobytes() == b.tobytes()
     assert a.tobytes() != _endoscope().capture(0.0, POSES).frame.image.tobytes()
+
+
+def test_the_lockstep_camera_draws_the_occluders_it_is_given() -> None:
+    scenario = load_scenario("target-reaching-camera")
+    joints = _start_joints(scenario, _to_world(scenario, scenario.task.start))
+    rig = build_rig(scenario, 4, joints)
+    try:
+        needle = _needle(_pose([0, 35, 0], [0.05, 0.025, 0.002]))  # over the board
+        plain, drawn = LockstepCamera(scenario, rig, 4), LockstepCamera(scenario, rig, 4, occluders=[NeedleView(needle)])
+        for camera in (plain, drawn):
+            camera.step(0.0)
+        bare, image = plain.endoscope.read().image, drawn.endoscope.read().image
+        arc = needle.body_task()
+        high = arc[1:-1][arc[1:-1, 2] > 0.001]
+        u, v = np.rint(_pixels_task(high)).astype(int).T
+        assert len(high) >= 5 and _steel(image, _pixels_task(high)).all()
+        assert (np.abs(image[v, u].astype(int) - bare[v, u].astype(int)).max(axis=1) > 100).sum() >= 4  # over black squares
+        assert drawn.endoscope.log[-1].board_hidden > plain.endoscope.log[-1].board_hidden + 0.005
+        assert drawn.endoscope.log[-1].faults == plain.endoscope.log[-1].faults == ()  # the needle is no fault
+    finally:
+        rig.close()

@@ -104,13 +104,16 @@ class NeedleView:
         px = camera.project(P)
         focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
         half = 0.5 * np.maximum(focal * self.wire_diameter / P[:, 2], self.min_width_px)
-        tangent = np.gradient(px, axis=0)
-        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        left, right = px + half[:, None] * normal, px - half[:, None] * normal
+        tangent = np.empty_like(px)  # central differences, one-sided at the ends
+        tangent[1:-1] = px[2:] - px[:-2]
+        tangent[0], tangent[-1] = px[1] - px[0], px[-1] - px[-2]
+        offset = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+        offset *= (half / np.maximum(np.sqrt((tangent * tangent).sum(axis=1)), 1e-12))[:, None]
+        left, right = px + offset, px - offset
+        depth = np.concatenate([[0.0], np.cumsum(P[:, 2])]).tolist()  # means of ranges as differences
         last = len(P) - 1
         pieces = []
         for s in range(0, last, self.chunk):
-            e = min(s + self.chunk + 1, last)  # one segment shared with the next piece
-            pieces.append((float(P[s:e + 1, 2].mean()), np.concatenate([left[s:e + 1], right[s:e + 1][::-1]])))
+            e = min(s + self.chunk + 1, last) + 1  # one segment shared with the next piece
+            pieces.append(((depth[e] - depth[s]) / (e - s), np.concatenate([left[s:e], right[e - 1:s - 1 if s else None:-1]])))
         return pieces

@@ -145,6 +145,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
         if controller == "ciac":
             assist = rig.controller.assistance[1] = suture_ciac(scenario, world, rig, source)
         needle = Needle(world.needle, world.T_task_world, world.throws[0].entry, task.grasp_distance)
+        needle.T_world_needle = rig.T_world_tip(needle.holder)  # in the CHENA for the frames before its first update
         camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=[NeedleView(needle)])
                   if scenario.endoscope.enabled else None)
         display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
