@@ -18,6 +18,7 @@ two runs (both ends); a needle out of view gives no pieces.
 """
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -63,7 +64,7 @@ def in_view(points_camera: np.ndarray, view: tuple[float, float, float]) -> list
         return [points_camera]
     runs: list[list[np.ndarray]] = []
     joined = False  # whether the last segment reached its end point unclipped
-    for A, B in zip(points_camera[:-1], points_camera[1:]):
+    for A, B in pairwise(points_camera):
         clipped = clip_segment(A, B, near, hw, hh)
         if clipped is None:
             joined = False
