@@ -41,6 +41,17 @@ paradigm's target at most `robot_speed` m/s, so that a paradigm switch or a new 
 never makes the target jump; then tau = w tau_r + (1 - w) tau_h with w = lambda * mask
 per axis. In steady state (mask and tau_r settled) this is exactly the paper's blend.
 
+Hand-back without a motion (`reindex_on_handback`, on by default): when a paradigm hands
+an axis back (its mask falls), the operator's share is
+re-indexed on that axis, as a clutch re-indexes the master: an offset o_i is added to
+tau_h so that the fall of the mask alone does not move the target, and the operator's
+own motion moves it from there. Without it, Positioning's held height gives way to the
+operator's in the first 0.25 s of Push; the operator, whose hand never had to be at that
+height, then sees the needle drawn out of the tissue it was entering. The offset is
+cleared whenever the filter restarts (clutch, link loss, bad input), and the steady
+state is the paper's blend of tau_r with tau_h + o. With it off the blend is the paper's
+bare one at every tick.
+
 Degraded inputs: a camera silent for `frame_timeout` counts one missed frame per
 `frame_period` from then on (flag "camera_timeout"), so a Beta confidence reaches its
 floor frame_timeout + (window - 1) * frame_period after the last frame. Clutch or a lost
@@ -99,6 +110,9 @@ class CiacConfig(BaseModel):
     )
     dwell: float = Field(0.1, ge=0, description="surgeme persistence before it counts, s")
     mask_slew: float = Field(0.25, ge=0, description="time for a mask to go 0 <-> 1, s")
+    reindex_on_handback: bool = Field(
+        True, description="a falling weight re-indexes the operator's share instead of moving the target"
+    )
     robot_speed: float = Field(0.05, gt=0, description="fastest motion of tau_r, m/s")
     needle_normal_tool: Vec3 = (0.0, 0.0, 1.0)
     turn_rate: float = Field(0.5, gt=0, description="fastest autonomous turn, rad/s")
@@ -176,6 +190,7 @@ class CiacBlender:
         self._target = self._clip(x)
         self._tau_r = list(self._target)
         self._mask = [0.0, 0.0, 0.0]
+        self._offset = [0.0, 0.0, 0.0]
         self._hold: tuple[float, float] | None = None
         self._restart_filter = True
         self.throws.reset()
@@ -224,7 +239,7 @@ class CiacBlender:
         cmd, vel, tool = _finite3(x_cmd), _finite3(xdot_cmd), _finite3(x_tool)
         force = [0.0, 0.0, 0.0] if u_h is None else _finite3(u_h)
         live = link_ok and not clutch
-        tau_h = tau_r = None
+        tau_h = tau_r = share = None
         weight = [0.0, 0.0, 0.0]
         if not live:
             flags.append("clutch" if clutch else "link_lost")
@@ -238,6 +253,7 @@ class CiacBlender:
             if self._restart_filter:
                 self.estimator.reset(cmd)
                 self._restart_filter = False
+                self._offset = [0.0, 0.0, 0.0]
             raw = self.estimator.update(force, cmd, vel).tolist()
             tau_h = self._clip(raw)
             if tau_h != raw:
@@ -247,23 +263,44 @@ class CiacBlender:
             elif paradigm != Surgeme.PULL:
                 self._hold = None
             goal, mask = robot_target(paradigm, tau_h, self.throws.j, self.geometry, self._hold)
+            previous_mask = list(self._mask)
             self._slew(mask, self._clip(list(goal)), elapsed)
             tau_r = self._tau_r
             weight = [lam * m for m in self._mask]
-            self._target = self._clip([blend_axis(tau_r[i], tau_h[i], weight[i]) for i in range(3)])
+            if self.config.reindex_on_handback:
+                self._reindex(tau_r, tau_h, [lam * m for m in previous_mask], weight)
+            share = self._clip([tau_h[i] + self._offset[i] for i in range(3)])
+            self._target = self._clip([blend_axis(tau_r[i], share[i], weight[i]) for i in range(3)])
         orientation = self._orient(R_cmd, live, orientation_pedal and paradigm in ALIGNING, elapsed, flags)
-        record = self._record(now, lam, weight, tau_r, tau_h, surgeme, paradigm, force, orientation, flags)
+        record = self._record(now, lam, weight, tau_r, tau_h, share, surgeme, paradigm, force, orientation, flags)
         return CiacOutput(np.array(self._target), orientation, record)
 
+    def _reindex(self, tau_r: list[float], tau_h: list[float], before: list[float], after: list[float]) -> None:
+        """Shift the operator's offset on every axis whose mask fell (weights `before` and
+        `after` at this tick's lambda), so that the fall alone leaves w tau_r + (1 - w)
+        (tau_h + o) where it was. Lambda's own changes never re-index: a confidence that
+        dips and recovers would otherwise ratchet the operator's share toward tau_r."""
+        for i in range(3):
+            if after[i] < before[i]:
+                share = tau_h[i] + self._offset[i]
+                kept = before[i] * tau_r[i] + (1.0 - before[i]) * share
+                self._offset[i] = (kept - after[i] * tau_r[i]) / (1.0 - after[i]) - tau_h[i]
+
     def _slew(self, mask: tuple[float, float, float], goal: list[float], elapsed: float) -> None:
-        """Move the effective mask and tau_r toward the paradigm's, at their bounded rates."""
+        """Move the effective mask and tau_r toward the paradigm's, at their bounded rates.
+
+        With `reindex_on_handback`, tau_r stays where it is on an axis being handed back
+        (its mask falling): the paradigm's tau_r there is only tau_h, and following it
+        would move the target as much as the fall of the mask would."""
         slew = self.config.mask_slew
         m_step = math.inf if slew == 0 else elapsed / slew
         r_step = self.config.robot_speed * elapsed
+        freeze = self.config.reindex_on_handback
         for i in range(3):
             m, r = self._mask[i], self._tau_r[i]
             self._mask[i] = min(max(mask[i], m - m_step), m + m_step)
-            self._tau_r[i] = min(max(goal[i], r - r_step), r + r_step)
+            if not (freeze and mask[i] < m):
+                self._tau_r[i] = min(max(goal[i], r - r_step), r + r_step)
 
     def _orient(
         self, R_cmd: np.ndarray | None, live: bool, aligning: bool, elapsed: float, flags: list[str]
@@ -296,6 +333,7 @@ class CiacBlender:
         weight: list[float],
         tau_r: list[float] | None,
         tau_h: list[float] | None,
+        share: list[float] | None,
         surgeme: Surgeme | None,
         paradigm: Surgeme,
         force: list[float] | None,
@@ -309,6 +347,7 @@ class CiacBlender:
             "lambda_axis": list(weight),
             "tau_r": None if tau_r is None else list(tau_r),
             "tau_h": tau_h,
+            "tau_h_reindexed": share,  # tau_h + the hand-back offset: what the blend used
             "target": list(self._target),
             "u_h": force,
             "surgeme_raw": None if surgeme is None else int(surgeme),

@@ -77,6 +77,19 @@ def _largest_step(blender: CiacBlender) -> float:
     return float(np.abs(np.diff(np.array(targets), axis=0)).max())
 
 
+def test_a_handed_back_axis_does_not_move_and_the_bare_blend_would() -> None:
+    targets = {}
+    for reindex in (True, False):
+        rig = Rig(CiacBlender(config(reindex_on_handback=reindex), LinearRampConfidence(0.01)), np.array([0.016, 0.0, 0.004]))
+        x_cmd = np.array([0.016, 0.0, 0.010])  # the operator's hand 6 mm above the held height
+        before = rig.run(2.0, x_cmd, Surgeme.POSITIONING)[-1].target[2]
+        targets[reindex] = (before, [out.target[2] for out in rig.run(1.0, x_cmd, Surgeme.PUSH)])
+    before, push = targets[True]
+    assert max(abs(z - before) for z in push) < 1e-12
+    before, push = targets[False]
+    assert before == pytest.approx(0.8 * 0.004 + 0.2 * 0.010, abs=1e-9) and push[-1] == pytest.approx(0.010, abs=1e-9)
+
+
 def test_paradigm_switches_never_make_the_target_jump() -> None:
     smooth = _largest_step(CiacBlender(config(), LinearRampConfidence(0.01)))
     abrupt = _largest_step(CiacBlender(config(mask_slew=0.0, robot_speed=1e3), LinearRampConfidence(0.01)))
@@ -90,7 +103,10 @@ def test_a_whole_throw_aims_at_the_next_entry_point_and_advances_j() -> None:
     pos = rig.run(2.0, x_cmd, Surgeme.POSITIONING)[-1]
     assert pos.target == pytest.approx([0.016, 0.002, 0.004], abs=1e-9)  # fixed height, lambda_z = 1
     push = rig.run(2.0, x_cmd, Surgeme.PUSH)[-1]
-    assert push.target == pytest.approx([0.015, 0.002, 0.008], abs=1e-9)
+    # z is handed back where Positioning held it (re-indexed), not at the operator's 8 mm
+    assert push.target == pytest.approx([0.015, 0.002, 0.004], abs=1e-9)
+    push = rig.run(1.0, x_cmd - [0.0, 0.0, 0.001], Surgeme.PUSH)[-1]
+    assert push.target[2] == pytest.approx(0.003, abs=1e-9)  # and the operator's motion moves it 1:1
     pull = rig.run(2.0, x_cmd, Surgeme.PULL)[-1]
     assert pull.record["j"] == 1 and pull.target[0] == pytest.approx(0.030, abs=1e-9)
     assert pull.target[2] == pytest.approx(0.02, abs=1e-9)  # held above the tissue at the pull height

@@ -120,7 +120,7 @@ class CiacMachine(RuleBasedStateMachine):
             assert np.array_equal(out.target, self.previous_target), "clutch / link loss must hold the target"
         if rec["tau_h"] is not None:
             for i in range(3):
-                r, h, w = rec["tau_r"][i], rec["tau_h"][i], rec["lambda_axis"][i]
+                r, h, w = rec["tau_r"][i], rec["tau_h_reindexed"][i], rec["lambda_axis"][i]
                 assert min(r, h) <= out.target[i] <= max(r, h), (i, rec)
                 if w == 0.0:
                     assert out.target[i] == h, (i, rec)

@@ -17,6 +17,8 @@ orientation pedal (C-IAC's needle-plane alignment) for the rest of Positioning a
 Push, and, since Positioning holds the height at the touching height, goes for the entry
 mark without stopping above it first. Nothing else in the
 model depends on the controller. `surgeme` is the ground truth of the current tick.
+A push that leaves the needle out of the tissue (the tip turned up past the hover height
+without entering at the mark) sends the operator back to that throw's Positioning.
 """
 from __future__ import annotations
 
@@ -226,6 +228,9 @@ class SutureOperator:
         if not self._free(now, 1):
             return
         s = self.skill
+        if self.phase != "start" and not view.inserted and self._height(view.needle_tip) > s.hover:
+            self._reposition(now)  # the needle is not in the tissue at the mark: position it again
+            return
         if self.phase != "start":
             if self._looks_done(now, view.emerged and self._height(view.needle_tip) > 0.001):
                 self._advance(now)
@@ -241,6 +246,13 @@ class SutureOperator:
         self.hands[1].move(now, angle / s.push_rate, np.zeros(3), axis, angle, grasp - centre)
         self._ready[1] = now + angle / s.push_rate + s.reach.reaction_time
         self.phase = "pushing"
+
+    def _reposition(self, now: float) -> None:
+        """Back to this throw's Positioning after a push that left the needle out of the
+        tissue (it missed, or drew the needle back out where it went in)."""
+        self.step -= 1
+        self.transitions.append((now, self.throw, self.surgeme))
+        self._enter(now)
 
     def _pull(self, now: float, view: View) -> None:
         """The CHENA lets go (the needle stays in the tissue) and the right wrist turns back; the
