@@ -126,3 +126,31 @@ def test_surgeme_and_throw_times_from_transitions():
     times = surgeme_times(transitions, 9.0)
     assert times == {"Positioning": 3.0, "Push": 3.0, "Pull": 1.0, "Hand-off": 1.5, "Other": 0.5}
     assert throw_times(transitions, 9.0, 1) == [8.0]
+
+
+def _push_view(world: SutureWorld, tip_height: float, inserted: bool):
+    from harness.operators.suture import View
+
+    entry = world.to_world(world.throws[0].entry)
+    tip = entry + world.T_world_task[:3, 2] * tip_height
+    tool = np.eye(4)
+    tool[:3, 3] = tip + world.T_world_task[:3, 2] * 0.012
+    return View(time=0.0, T_world_tool={1: tool, 2: np.eye(4)}, jaw={1: 0.0, 2: 0.6}, holder=1, needle_tip=tip,
+                needle_grasp=tool[:3, 3], inserted=inserted, emerged=False, extracted=False)
+
+
+@pytest.mark.parametrize("tip_height, inserted, stage", [(0.010, False, "position"), (0.0005, False, "push"),
+                                                         (0.010, True, "push")])
+def test_a_push_that_leaves_the_needle_out_of_the_tissue_goes_back_to_positioning(world, tip_height, inserted, stage):
+    from harness.operators.skill import skill_level
+    from harness.operators.suture import SutureOperator
+
+    operator = SutureOperator(skill_level("novice"), world, np.eye(3), np.eye(3), 0.3, 1, seed=1,
+                              hand_rotations={1: np.eye(3), 2: np.eye(3)})
+    operator.step = 1  # throw 1, Push, after its first turn of the needle
+    operator._enter(10.0)
+    operator.phase = "pushing"
+    operator.update(20.0, _push_view(world, tip_height, inserted))
+    assert operator.stage == stage
+    reverted = [(20.0, 1, Surgeme.POSITIONING)] if stage == "position" else []
+    assert operator.transitions == [(0.0, 1, Surgeme.POSITIONING), *reverted]  # the step to Push was set by hand
