@@ -9,11 +9,13 @@ confirmed surgeme stays.
 
 Each throw keeps the furthest stage it has reached (Positioning < Push < Pull < Hand-off;
 skipping a stage the classifier missed is allowed, going back never lowers it). Throw j is
-complete, and j advances to j + 1, at either boundary:
-
-- a confirmed Positioning begins after throw j reached Pull (a missed Hand-off does not
-  stall the sequence), or
-- the Hand-off of throw j ends into Other (the paper's thread pulling between throws).
+complete, and j advances to j + 1, when a confirmed Positioning begins after throw j
+reached Pull (a missed Hand-off does not stall the sequence). Other inside a throw changes
+nothing: the paper sees thread pulling as Other following Pull in the first throws, before
+the hand-off, so a Hand-off read early, during Pull or the thread pulling, and followed by
+Other must not complete the throw (it did, in a simulated novice's C-IAC suture, and the
+paradigms then aimed one entry point ahead for the rest of the run). Only after the last
+throw does a Hand-off ending into Other finish the suture: there is no Positioning to come.
 
 Pull and Hand-off of throw j already aim at x_{j+1} (see paradigms), so j is still the
 current throw during them. When throw N completes, the sequence is `done`: from then on
@@ -73,8 +75,9 @@ class ThrowSequence:
         if self.done:
             return
         after_pull = new == Surgeme.POSITIONING and self.stage >= Surgeme.PULL
-        handoff_over = old == Surgeme.HAND_OFF and new == Surgeme.OTHER and self.stage == Surgeme.HAND_OFF
-        if after_pull or handoff_over:
+        last_handoff_over = (self.j == self.n_throws and old == Surgeme.HAND_OFF and new == Surgeme.OTHER
+                             and self.stage == Surgeme.HAND_OFF)
+        if after_pull or last_handoff_over:
             self.advance()
         if new != Surgeme.OTHER and not self.done:
             self.stage = max(self.stage, int(new))

@@ -113,8 +113,9 @@ def test_a_whole_throw_aims_at_the_next_entry_point_and_advances_j() -> None:
     hand = rig.run(2.0, x_cmd, Surgeme.HAND_OFF)[-1]
     assert hand.target == pytest.approx([0.030, 0.002, 0.015], abs=1e-9)
     other = rig.run(0.5, x_cmd, Surgeme.OTHER)[-1]
-    assert other.record["j"] == 2 and other.record["paradigm"] == Surgeme.OTHER
-    assert other.record["stage"] == -1
+    assert other.record["j"] == 1 and other.record["paradigm"] == Surgeme.OTHER  # Other inside a throw
+    nxt = rig.run(0.5, x_cmd, Surgeme.POSITIONING)[-1]
+    assert nxt.record["j"] == 2 and nxt.record["stage"] == int(Surgeme.POSITIONING)
 
 
 def test_non_finite_inputs_fall_back_to_the_operator_and_are_flagged() -> None:

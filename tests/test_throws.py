@@ -20,16 +20,27 @@ def feed(seq: ThrowSequence, t: float, surgeme: Surgeme | None, seconds: float) 
     return t
 
 
-def test_four_throws_with_thread_pulling_between() -> None:
+def test_four_throws_with_thread_pulling_after_the_first_pulls() -> None:
     seq = ThrowSequence(4, dwell=0.1)
     t, js = 0.0, []
     for throw in range(4):
-        for s in (P, PU, PL, H, O):
+        for s in (P, PU, PL, O, H) if throw < 2 else (P, PU, PL, H):  # the paper: Other follows Pull
             t = feed(seq, t, s, 0.5)
             js.append(seq.j)
-        assert seq.stage == NOT_STARTED  # hand-off ended into Other: the throw is complete
-    assert js[:5] == [1, 1, 1, 1, 2] and js[-5:] == [4, 4, 4, 4, 4]
+        assert seq.stage == H and seq.j == throw + 1  # complete only once the next Positioning shows
+    assert js == [1] * 5 + [2] * 5 + [3] * 4 + [4] * 4
+    t = feed(seq, t, O, 0.5)  # the last hand-off ends into Other: the suture is done
     assert seq.done and seq.paradigm == O
+
+
+def test_an_early_hand_off_into_other_inside_a_throw_does_not_complete_it() -> None:
+    seq = ThrowSequence(4, dwell=0.1)
+    t = 0.0
+    for s in (P, PU, PL, H, O, H):  # Hand-off misread during Pull, then the thread pulling, then the hand-off
+        t = feed(seq, t, s, 0.5)
+    assert seq.j == 1 and seq.stage == H and not seq.done
+    t = feed(seq, t, P, 0.5)
+    assert seq.j == 2 and seq.stage == P
 
 
 def test_missed_hand_off_does_not_stall_and_positioning_starts_the_next_throw() -> None:
