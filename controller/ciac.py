@@ -111,7 +111,7 @@ class CiacConfig(BaseModel):
     dwell: float = Field(0.1, ge=0, description="surgeme persistence before it counts, s")
     mask_slew: float = Field(0.25, ge=0, description="time for a mask to go 0 <-> 1, s")
     reindex_on_handback: bool = Field(
-        True, description="a falling weight re-indexes the operator's share instead of moving the target"
+        True, description="a paradigm handing an axis back re-indexes the operator's share there instead of moving the target"
     )
     robot_speed: float = Field(0.05, gt=0, description="fastest motion of tau_r, m/s")
     needle_normal_tool: Vec3 = (0.0, 0.0, 1.0)
