@@ -30,7 +30,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from controller import kinematics, markers
 from firmware_io.endoscope import CameraModel, Frame, NewestFrame
 from harness.emulators.endoscope_draw import (
-    PlanarTexture, UndistortLookup, clip_polygon, clip_segment, cylinder_outline, fill, hidden_fraction, polyline, sample_edges,
+    NEAR_PLANE, PlanarTexture, UndistortLookup, clip_polygon, clip_segment, cylinder_outline, fill, hidden_fraction, polyline,
+    sample_edges,
 )
 from harness.scene import Scene
 
@@ -107,7 +108,7 @@ class ImageOutlines:
     board: np.ndarray
     keydot: np.ndarray | None
     now: float
-    view: tuple[float, float, float] = (0.01, np.inf, np.inf)  # near plane (m) and view pyramid of `clip_segment`
+    view: tuple[float, float, float] = (NEAR_PLANE, np.inf, np.inf)  # near plane (m) and view pyramid of `clip_segment`
 
     def to_camera(self, points_task: np.ndarray) -> np.ndarray:
         """Task-frame points (N x 3) in the camera frame."""
@@ -155,8 +156,9 @@ class EmulatedEndoscope:
         self.camera, self.config = camera, config or EndoscopeConfig()
         self.T_camera_world = np.linalg.inv(np.asarray(T_world_camera, dtype=float))
         self._lookup = UndistortLookup(camera)
-        K = camera.K  # segments are clipped to 1.5 times the view (normalised half-extents)
-        self._view_bounds = (1.5 * max(K[0, 2], camera.width - K[0, 2]) / K[0, 0], 1.5 * max(K[1, 2], camera.height - K[1, 2]) / K[1, 1])
+        K = camera.K  # geometry is clipped to the near plane and 1.5 times the view (normalised half-extents)
+        self._view = (NEAR_PLANE, 1.5 * max(K[0, 2], camera.width - K[0, 2]) / K[0, 0],
+                      1.5 * max(K[1, 2], camera.height - K[1, 2]) / K[1, 1])
         gain = self.config.exposure
         self._colors = {c: tuple(min(255, round(v * gain)) for v in c) for c in (SHAFT, WRIST, JAW, PLATE_BACK)}
         self._board = PlanarTexture(self._print(markers.make_board().generateImage((64 * markers.BOARD_SQUARES[0], 64 * markers.BOARD_SQUARES[1]))),
@@ -222,14 +224,14 @@ class EmulatedEndoscope:
             project = lambda pts: cam.project(to_camera(pts))  # noqa: E731
             (ax, ay), (bx, by) = cfg.phantom
             phantom = np.array([[ax, ay, 0], [bx, ay, 0], [bx, by, 0], [ax, by, 0]], float)
-            visible = clip_polygon(to_camera(phantom), 0.01, *self._view_bounds)
+            visible = clip_polygon(to_camera(phantom), *self._view)
             if visible is not None:  # the parts of the phantom far outside the view are not drawn
                 fill(image, cam.project(sample_edges(visible, 16)), TISSUE)
             T_camera_board = T_camera_task @ markers.T_TASK_BOARD
             self._board_px = project(sample_edges(markers.board_outline_task(), 8))
             self._board.draw(image, self._lookup, T_camera_board, self._board_px, self._board_px[::8])
             (wx0, wy0), (wx1, wy1) = cfg.wound
-            wound = clip_segment(*to_camera(np.array([[wx0, wy0, 0.0], [wx1, wy1, 0.0]])), 0.01, *self._view_bounds)
+            wound = clip_segment(*to_camera(np.array([[wx0, wy0, 0.0], [wx1, wy1, 0.0]])), *self._view)
             if wound is not None:
                 t = np.linspace(0.0, 1.0, 16)[:, None]
                 polyline(image, cam.project(wound[0] + t * (wound[1] - wound[0])), WOUND, 2)
@@ -253,7 +255,7 @@ class EmulatedEndoscope:
         outlines, colors = [], []
         for A, B, radius, color, samples in ((rcm, wrist, 0.004, SHAFT, 6), (wrist, tip, 0.0025, WRIST, 2),
                                              (tip, tip + 0.010 * z, 0.0012, JAW, 2)):
-            clipped = clip_segment(A, B, 0.01, *self._view_bounds)
+            clipped = clip_segment(A, B, *self._view)
             if clipped is not None:
                 outlines.append(cylinder_outline(*clipped, radius, samples))
                 colors.append(self._colors[color])
@@ -269,7 +271,7 @@ class EmulatedEndoscope:
     def _keydot_item(self, T_camera_keydot: np.ndarray) -> tuple[_Item, np.ndarray, float] | None:
         T_camera_print = T_camera_keydot @ _FLIP
         corners = (T_camera_print[:3, :3] @ self._keydot.outline().T).T + T_camera_print[:3, 3]
-        if np.any(corners[:, 2] < 0.01):
+        if np.any(corners[:, 2] < NEAR_PLANE):
             return None
         marker = markers.keydot_object_points()
         marker_px = self.camera.project((T_camera_keydot[:3, :3] @ marker.T).T + T_camera_keydot[:3, 3])
@@ -296,7 +298,7 @@ class EmulatedEndoscope:
             if plate.color is None:  # its face is towards the camera: in front of the jaws it is mounted on
                 plate.depth = min(item.depth for item in tool1_parts[1:]) - 1e-4 if len(tool1_parts) > 1 else plate.depth
             items.append(plate)
-        outlines = ImageOutlines(cam, T_camera_task, self._board_px, marker_px, now, (0.01, *self._view_bounds))
+        outlines = ImageOutlines(cam, T_camera_task, self._board_px, marker_px, now, self._view)
         gain = self.config.exposure
         for occ in occluders:
             if occ.layer == "scene":

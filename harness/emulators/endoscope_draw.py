@@ -18,6 +18,8 @@ import numpy as np
 
 from firmware_io.endoscope import CameraModel
 
+#: nothing nearer the camera than this is drawn (m)
+NEAR_PLANE = 0.01
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon vertices
 _SCALE = float(1 << _SHIFT)
 _STEPS = {n: np.linspace(0.0, 1.0, n)[:, None] for n in range(2, 17)}
@@ -95,6 +97,11 @@ def _view_planes(near: float, half_width: float, half_height: float) -> tuple[tu
     """(a, b, c, d) with a X + b Y + c Z + d >= 0 inside: the near plane and the widened pyramid."""
     return ((0.0, 0.0, 1.0, -near), (-1.0, 0.0, half_width, 0.0), (1.0, 0.0, half_width, 0.0),
             (0.0, -1.0, half_height, 0.0), (0.0, 1.0, half_height, 0.0))
+
+
+def inside_view(points: np.ndarray, near: float, half_width: float, half_height: float) -> bool:
+    """Whether every camera-frame point (N x 3) lies inside the view of `clip_segment`."""
+    return all(bool(np.all(points @ (a, b, c) + d >= 0.0)) for a, b, c, d in _view_planes(near, half_width, half_height))
 
 
 def clip_segment(A: np.ndarray, B: np.ndarray, near: float, half_width: float, half_height: float) -> tuple[np.ndarray, np.ndarray] | None:

@@ -25,7 +25,7 @@ import numpy as np
 
 from firmware_io.endoscope import CameraModel
 from harness.emulators.endoscope import ImageOutlines
-from harness.emulators.endoscope_draw import clip_segment
+from harness.emulators.endoscope_draw import clip_segment, inside_view
 from harness.suture.needle import Needle
 
 #: BGR, polished steel under the endoscope's light
@@ -58,14 +58,12 @@ def above(points: np.ndarray, values: np.ndarray) -> list[np.ndarray]:
 def in_view(points_camera: np.ndarray, view: tuple[float, float, float]) -> list[np.ndarray]:
     """The runs of a camera-frame polyline inside the near plane and view pyramid `view`
     (near, half-width, half-height, as `clip_segment` takes them)."""
-    near, hw, hh = view
-    X, Y, Z = points_camera.T
-    if np.all((Z >= near) & (np.abs(X) <= hw * Z) & (np.abs(Y) <= hh * Z)):
+    if inside_view(points_camera, *view):
         return [points_camera]
     runs: list[list[np.ndarray]] = []
     joined = False  # whether the last segment reached its end point unclipped
     for A, B in pairwise(points_camera):
-        clipped = clip_segment(A, B, near, hw, hh)
+        clipped = clip_segment(A, B, *view)
         if clipped is None:
             joined = False
             continue
