@@ -30,7 +30,7 @@ import numpy as np
 from controller import kinematics
 from controller.alignment import aligned_master_rotation
 from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster
-from controller.teleop import R_CAMERA_MASTER
+from controller.teleop import TeleopMapping
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import Sigma7State
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
@@ -190,7 +190,7 @@ class EmulatedDvrk:
             joints = aim_joints(tip_base[:3])
             psm.reset_joints(joints, jaw=0.3)
             self.psms[arm] = psm
-            R_psm_master = R_camera_psm(self.scene, arm).T @ R_CAMERA_MASTER
+            R_psm_master = TeleopMapping(R_camera_psm(self.scene, arm).T).R_psm_master  # as the controller maps
             rotations[arm] = aligned_master_rotation(R_psm_master, kinematics.forward(joints))
             channels[name] = functools.partial(can.Bus, interface="virtual", channel=virtual, fd=True)
         self.socketcand = SocketcandServer(channels, port=ports.socketcand)

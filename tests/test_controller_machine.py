@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from controller import kinematics
+from controller.alignment import aligned_master_rotation
 from controller.controller import Controller
 from controller.rate_limit import RateLimiter
 from controller.safety import ArmSupervisor, SupervisorState
@@ -49,7 +50,8 @@ def _bed(key: bytes | None = None) -> tuple[ControllerBed, list]:
 
 def _hand(bed: ControllerBed, now: float, x: float = 0.0) -> bytes:
     """A present hand at (x, 0, 0), aligned with the tool."""
-    R = bed.links[ARM].mapping.R_psm_master.T @ kinematics.forward(np.array(bed.psms[ARM].position[:6]))[:3, :3]
+    R = aligned_master_rotation(bed.links[ARM].mapping.R_psm_master,
+                                kinematics.forward(np.array(bed.psms[ARM].position[:6])))
     values = [x, 0.0, 0.0, *R.ravel().tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
     return bed.masters[ARM].state(now, values, int(Buttons.PRESENCE))
 
@@ -71,6 +73,25 @@ def test_the_bed_without_faults_engages_the_arm(key):
         assert bed.links[ARM].master.decoder.accepted == 50
     finally:
         bed.close()
+
+
+@pytest.mark.parametrize("cut", [1, 60, 185, 400])
+def test_a_split_frame_reaches_the_decoder_in_two_reads_and_is_accepted(cut):
+    """The machine's split_frame rule: the frame's head in one read, its tail in the next,
+    in that order; the decoder accepts it whole and the judge dates the sample to the read
+    that completed it (the first when the cut is past the frame's end)."""
+    machine = ControllerMachine()
+    machine.build(tip=(0.0, 0.0, 0.02), bimanual=False, authenticated=False, ciac=False, window=1)
+    try:
+        machine._run(5)
+        decoder = machine.bed.links[ARM].master.decoder
+        accepted, rejected, start = decoder.accepted, sum(decoder.rejected.values()), machine.bed.clock.now()
+        machine.split_frame(arm=ARM, cut=cut)
+        assert decoder.accepted == accepted + 1 and sum(decoder.rejected.values()) == rejected
+        whole = cut >= len(machine.sent[ARM][-1])
+        assert machine.judges[ARM].last_valid == pytest.approx(start + (0.001 if whole else 0.002))
+    finally:
+        machine.teardown()
 
 
 def test_a_can_error_frame_read_on_the_first_tick_faults_the_arm():

@@ -21,7 +21,6 @@ from harness.recording import Recorder, read_messages, read_recording
 #: written and how many are durable, then waits (on stdin) to be killed.
 CHILD = r"""
 import sys
-from collections import Counter
 from pathlib import Path
 from harness.recording import Recorder
 
@@ -160,7 +159,6 @@ def test_stitches_recordings_are_written_atomically(tmp_path, monkeypatch):
 #: A target-reaching run whose process kills itself at 2.5 s of simulated time (a tick hook).
 KILLED_RUN = r"""
 import os, signal, sys
-from collections import Counter
 from pathlib import Path
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario

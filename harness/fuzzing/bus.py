@@ -122,7 +122,6 @@ class BusFuzzReport:
     frames: int = 0
     mutations: Counter = field(default_factory=Counter)
     outcomes: Counter = field(default_factory=Counter)  # accepted kinds, "ignored", reject reasons
-    client_frames: int = 0
     client_polls: int = 0
     client_rejected: Counter = field(default_factory=Counter)
     client_bus_errors: int = 0
@@ -207,7 +206,6 @@ def run_bus_fuzz(frames: int = 100_000, seed: int = 0, arm: int = 1, max_batch: 
             except Exception as error:  # noqa: BLE001 - the property is that nothing raises
                 report.violation("exception", f"PsmClient.poll raised {type(error).__name__}: {error}")
             report.client_polls += 1
-            report.client_frames += len(batch)
             _check_client(report, client, model, now, f"poll {report.client_polls}")
         report.client_rejected, report.client_bus_errors = Counter(client.rejected), client.bus_errors
         report.client_states = report.outcomes["StateFrame"] - client.rejected["stale_sequence"]

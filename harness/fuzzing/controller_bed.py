@@ -208,7 +208,6 @@ class Hand:
     present: bool = True
     clutch: bool = False
     streaming: bool = True
-    pending: bytes = b""  # the second half of a frame split across two reads
 
     def values(self) -> list[float]:
         return [*self.position.tolist(), *self.rotation.ravel().tolist(), *self.velocity.tolist(), 0.0, 0.0, 0.0,

@@ -31,6 +31,7 @@ from hypothesis.stateful import (
 from scipy.spatial.transform import Rotation
 
 from controller import kinematics
+from controller.alignment import aligned_master_rotation
 from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence
@@ -91,9 +92,9 @@ class ControllerMachine(RuleBasedStateMachine):
         return arm if arm in self.arms else 1
 
     def _aligned(self, arm: int) -> np.ndarray:
-        """The hand rotation aligned with the tool (A^T R_tool), so teleoperation may engage."""
+        """The hand rotation aligned with the tool, so teleoperation may engage."""
         q = np.array(self.bed.psms[arm].position[:6])
-        return self.bed.links[arm].mapping.R_psm_master.T @ kinematics.forward(q)[:3, :3]
+        return aligned_master_rotation(self.bed.links[arm].mapping.R_psm_master, kinematics.forward(q))
 
     def _frame(self, arm: int, values: list[float] | None = None, buttons: int | None = None) -> bytes:
         """A STATE frame for the next tick: the hand's sample unless values or buttons are given."""
@@ -102,22 +103,21 @@ class ControllerMachine(RuleBasedStateMachine):
                                            hand.buttons() if buttons is None else buttons)
 
     def _tick(self, period: float = PERIOD, special: dict[int, tuple[bytes, bool]] | None = None) -> None:
-        """One tick: each master streams its hand's sample unless `special` gives (bytes, valid)."""
+        """One tick: each master streams its hand's sample unless `special` gives (bytes, whether
+        they complete a valid frame)."""
         special = special or {}
         frames, completed = {}, {}
         for arm, hand in self.hands.items():
-            frame, valid = special.get(arm, (None, True))
-            if frame is None and hand.streaming:
+            if arm in special:
+                frames[arm], completed[arm] = special[arm]
+            elif hand.streaming:
                 hand.position = hand.position + hand.velocity * period
-                frame = self.bed.masters[arm].state(self.bed.clock.now() + period, hand.values(), hand.buttons())
-            completed[arm] = False
-            if frame is not None and valid and not hand.pending:
-                self.sent[arm].append(frame)
-            if frame is not None:
-                frame, completed[arm], hand.pending = hand.pending + frame, valid, b""
-            elif hand.pending:
-                frame, completed[arm], hand.pending = hand.pending, True, b""
-            frames[arm] = frame
+                frames[arm] = self.bed.masters[arm].state(self.bed.clock.now() + period, hand.values(),
+                                                          hand.buttons())
+                completed[arm] = True
+                self.sent[arm].append(frames[arm])
+            else:
+                frames[arm], completed[arm] = None, False
         setpoints = self.bed.tick(period, frames)
         now = self.bed.clock.now()
         for arm, judge in self.judges.items():
@@ -247,9 +247,10 @@ class ControllerMachine(RuleBasedStateMachine):
         self._count("split_frame")
         arm = self._arm(arm)
         frame = self._frame(arm)
-        self.hands[arm].pending = frame[cut:]
-        self._tick(special={arm: (frame[:cut], False)})
-        self._tick(special={arm: (b"", True)})  # the rest arrives with the next read
+        whole = cut >= len(frame)  # a cut past the end sends the whole frame in the first read
+        self._tick(special={arm: (frame[:cut], whole)})
+        self._tick(special={arm: (frame[cut:], not whole)})  # the rest arrives with the next read
+        self.sent[arm].append(frame)
 
     # -- rules: camera, surgeme, operator ----------------------------------------------
     @precondition(lambda self: self.assist is not None)
