@@ -37,11 +37,33 @@ from firmware_io.sigma7 import (
     read_available,
     state_payload,
 )
-from firmware_io.sigma7_auth import decode_hello, encode_hello, new_nonce, session_keys
+from firmware_io.sigma7_auth import SessionKeys, decode_hello, encode_hello, new_nonce, session_keys
 from firmware_io.net import is_loopback
 from harness.emulators.latency import DelayLine, LinkImpairment
 
 
+def open_device_session(conn: socket.socket, psk: bytes, timeout: float) -> tuple[bytes, SessionKeys, int]:
+    """The device side of the authenticated login: read the controller's HELLO (blocking,
+    set-up only), draw the device's nonce and derive the session's keys. Returns (device
+    nonce, keys, bytes read); the caller answers with `encode_hello(nonce)`. Without a
+    valid HELLO within `timeout` the connection is closed and ConnectionError raised."""
+    conn.settimeout(timeout)
+    hello = b""
+    try:
+        while len(hello) < HELLO_SIZE:
+            chunk = conn.recv(HELLO_SIZE - len(hello))
+            if not chunk:
+                break
+            hello += chunk
+    except OSError:
+        pass
+    client_nonce = decode_hello(hello)
+    if client_nonce is None:
+        conn.close()
+        raise ConnectionError("the controller did not open an authenticated sigma.7 session "
+                              f"(no valid HELLO within {timeout} s); connection closed")
+    nonce = new_nonce()
+    return nonce, session_keys(psk, nonce, client_nonce), len(hello)
 
 
 class EmulatedSigma7Server:
@@ -133,25 +155,9 @@ class EmulatedSigma7Server:
             self._tx.send(encode_hello(self._server_nonce))
 
     def _open_session(self, conn: socket.socket, timeout: float) -> bytes:
-        """Read the controller's HELLO (blocking, setup only); derive this session's keys."""
-        conn.settimeout(timeout)
-        hello = b""
-        try:
-            while len(hello) < HELLO_SIZE:
-                chunk = conn.recv(HELLO_SIZE - len(hello))
-                if not chunk:
-                    break
-                hello += chunk
-        except OSError:
-            pass
-        self.bytes_received += len(hello)
-        client_nonce = decode_hello(hello)
-        if client_nonce is None:
-            conn.close()
-            raise ConnectionError("the controller did not open an authenticated sigma.7 session "
-                                  f"(no valid HELLO within {timeout} s); connection closed")
-        self._server_nonce = new_nonce()
-        keys = session_keys(self._psk, self._server_nonce, client_nonce)
+        """The device side of the login (`open_device_session`); returns the FORCE key."""
+        self._server_nonce, keys, read = open_device_session(conn, self._psk, timeout)
+        self.bytes_received += read
         self._state_key = keys.state
         return keys.force
 

@@ -39,10 +39,9 @@ from controller.controller import Controller
 from controller.surgeme import Surgeme
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_codec import CommandFrame, PsmCodec, SetpointFrame
-from firmware_io.sigma7_auth import decode_hello, encode_hello, new_nonce, session_keys
+from firmware_io.sigma7_auth import encode_hello
 from firmware_io.sigma7_frames import (
     CRC,
-    HELLO_SIZE,
     STATE_PAYLOAD,
     TAG_SIZE,
     Buttons,
@@ -50,7 +49,7 @@ from firmware_io.sigma7_frames import (
     encode_frame,
 )
 from harness.emulate import R_camera_psm
-from harness.emulators.sigma7 import settle
+from harness.emulators.sigma7 import open_device_session, settle
 from harness.scene import Scene
 
 _runs = itertools.count()
@@ -79,16 +78,9 @@ class RawMaster:
         self._conn, _ = self._listener.accept()
         self._conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         if self._psk is not None:
-            self._conn.settimeout(timeout)
-            hello = b""
-            while len(hello) < HELLO_SIZE and (chunk := self._conn.recv(HELLO_SIZE - len(hello))):
-                hello += chunk
-            client_nonce = decode_hello(hello)
-            if client_nonce is None:
-                raise ConnectionError("the controller did not open an authenticated session")
-            server_nonce = new_nonce()
-            self.state_key = session_keys(self._psk, server_nonce, client_nonce).state
-            self.send(encode_hello(server_nonce))
+            nonce, keys, _ = open_device_session(self._conn, self._psk, timeout)
+            self.state_key = keys.state
+            self.send(encode_hello(nonce))
 
     def send(self, data: bytes) -> None:
         self._conn.sendall(data)
