@@ -1,10 +1,10 @@
 """One master-PSM pair as the controller holds it: devices, mapping, supervisor, monitors, command.
 
 Kept apart from the control loop (controller.controller) so that the loop reads as the
-sequence of decisions it makes each tick. `judge_rejects` and `sample_ok` are the two
-checks on what a master sends: the decoder's integrity rejects (what the supervisor's
-HOLD budget counts) and a sample's own validity (finite values, a proper rotation),
-checked again here because not every master validates as `Sigma7Client`'s decoder does.
+sequence of decisions it makes each tick. The devices are typed by their contracts
+(`HapticDevice`, `PsmJoints`), so a fake and the real client are interchangeable.
+`sample_ok` checks a master sample's own validity (finite values, a proper rotation),
+again here because not every master validates as `Sigma7Client`'s decoder does.
 """
 from __future__ import annotations
 
@@ -15,9 +15,11 @@ import numpy as np
 
 from controller.link_budget import LinkBudget
 from controller.rate_limit import RateLimiter
-from controller.safety import ORDERING_REJECTS, ArmHealth, ArmSupervisor
+from controller.safety import ArmHealth, ArmSupervisor
 from controller.teleop import TeleopMapping
 from controller.tracking import TrackingMonitor
+from firmware_io.psm_bus import PsmJoints
+from firmware_io.sigma7 import HapticDevice
 from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
 
 
@@ -41,8 +43,8 @@ class ArmLink:
     """One master paired with one PSM, the mapping between them, and their monitors."""
 
     arm: int
-    master: object  # firmware_io.sigma7.Sigma7Client (reads its decoder's reject counts)
-    psm: object  # firmware_io.psm_bus.PsmJoints
+    master: HapticDevice
+    psm: PsmJoints
     mapping: TeleopMapping
     supervisor: ArmSupervisor
     command: ArmCommand | None = None
@@ -60,13 +62,6 @@ class ArmLink:
     # unassisted servo that ended every event episode: the same sample again asks for exactly
     # that command (a still hand), so the controller repeats it without solving the IK again
     settled: tuple[tuple[bytes, bytes, float], ArmCommand] | None = None
-
-
-def integrity_rejects(master) -> int:
-    """The master decoder's rejects that mean a broken stream (not the ordering ones)."""
-    c = master.decoder.rejected
-    duplicate, old, stale = ORDERING_REJECTS
-    return c.total() - c[duplicate] - c[old] - c[stale]
 
 
 def sample_ok(state) -> bool:

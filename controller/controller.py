@@ -27,7 +27,7 @@ import numpy as np
 
 from controller import kinematics
 from controller.alignment import aligned_master_rotation, alignment_angle
-from controller.arm_link import ArmCommand, ArmLink, integrity_rejects, sample_ok
+from controller.arm_link import ArmCommand, ArmLink, sample_ok
 from controller.link_budget import CameraWatch
 from controller.loop_timing import LoopTiming
 from controller.safety import SafetyEvent, SupervisorState
@@ -191,14 +191,9 @@ class Controller:
         if state_m is not link.sample:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
-        h.master_age = master.age()
-        h.master_rejects = integrity_rejects(master)
+        h.master, h.psm = master.health(), psm.health()
         h.master_valid = usable or state_m is None
         h.present, h.clutch = link.present, link.clutch
-        h.psm_state, h.psm_fault = psm.robot_state, psm.fault_code
-        h.psm_fault_time = psm.fault.timestamp if psm.fault is not None else -math.inf
-        h.heartbeat_age, h.state_age = psm.heartbeat_age(), psm.state_age()
-        h.bus_errors, h.send_errors = psm.bus_errors, psm.send_errors
         h.homed = link.command is not None
         if supervisor.state is _S.ALIGNING and usable and h.homed:
             h.alignment = alignment_angle(self._wanted(link), state_m.rotation)

@@ -79,9 +79,11 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from controller.alignment import ALIGN_TOLERANCE
+from firmware_io.psm_bus import PsmHealth
+from firmware_io.sigma7 import MasterHealth
 
 
 class SupervisorState(enum.Enum):
@@ -95,11 +97,6 @@ class SupervisorState(enum.Enum):
 
 #: states in which the arm is powered and supervised (heartbeat, feedback, PSM state)
 POWERED = frozenset({SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED, SupervisorState.HOLD})
-#: decoder reject reasons that are only refusals (a jittery link reorders frames without
-#: being broken); every other reason counts towards the HOLD budget
-ORDERING_REJECTS = ("duplicate_sequence", "old_sequence", "stale_timestamp")
-
-
 @dataclass(frozen=True)
 class SafetyEvent:
     time: float
@@ -111,21 +108,15 @@ class SafetyEvent:
 
 @dataclass(slots=True)
 class ArmHealth:
-    """What the supervisor reads each tick; the controller updates one instance in place."""
+    """What the supervisor reads each tick: the devices' own health snapshots and what the
+    controller judged of the master's sample; the controller updates one instance in place."""
 
-    master_age: float = math.inf  # s since the newest valid master sample arrived
-    master_rejects: int = 0  # integrity rejects counted by the master's decoder (cumulative)
+    master: MasterHealth = field(default_factory=MasterHealth)  # age, integrity rejects
+    psm: PsmHealth = field(default_factory=PsmHealth)  # state, fault, ages, error counts
     master_valid: bool = True  # the newest sample is finite with an orthonormal rotation
     present: bool = False
     clutch: bool = False
     alignment: float = math.inf  # rad between master and tool (computed while ALIGNING)
-    psm_state: str | None = None  # BOOT, DISABLED, ENABLED or FAULT from the heartbeat
-    heartbeat_age: float = math.inf
-    state_age: float = math.inf  # s since the newest joint state arrived
-    psm_fault: str | None = None
-    psm_fault_time: float = -math.inf  # when the client received that FAULT frame
-    bus_errors: int = 0  # CAN error frames (cumulative)
-    send_errors: int = 0  # frames the bus refused (cumulative)
     homed: bool = False  # a setpoint to hold exists
 
 
@@ -183,38 +174,38 @@ class ArmSupervisor:
 
     def _counts(self, now: float, h: ArmHealth) -> int:
         """New bus errors since the last tick; notes new rejects and refused sends."""
+        rejects, psm = h.master.integrity_rejects, h.psm
+        bus, sends = psm.bus_errors, psm.send_errors
         if self._rebase:
-            self._seen_rejects, self._seen_bus, self._seen_sends, self._rebase = (
-                h.master_rejects, h.bus_errors, h.send_errors, False)
+            self._seen_rejects, self._seen_bus, self._seen_sends, self._rebase = rejects, bus, sends, False
         # a reconnect restarts the decoder's counters: a smaller count is all new
-        new_rejects = h.master_rejects - self._seen_rejects if h.master_rejects >= self._seen_rejects \
-            else h.master_rejects
-        new_bus = h.bus_errors - self._seen_bus if h.bus_errors >= self._seen_bus else h.bus_errors
-        new_sends = h.send_errors - self._seen_sends if h.send_errors >= self._seen_sends else h.send_errors
-        self._seen_rejects, self._seen_bus, self._seen_sends = h.master_rejects, h.bus_errors, h.send_errors
+        new_rejects = rejects - self._seen_rejects if rejects >= self._seen_rejects else rejects
+        new_bus = bus - self._seen_bus if bus >= self._seen_bus else bus
+        new_sends = sends - self._seen_sends if sends >= self._seen_sends else sends
+        self._seen_rejects, self._seen_bus, self._seen_sends = rejects, bus, sends
         for _ in range(min(new_rejects, self.reject_limit)):
             self._rejects.append(now)
         self._send_error_streak = self._send_error_streak + 1 if new_sends else 0
         return new_bus
 
     def _fault_reason(self, h: ArmHealth, new_bus: int) -> tuple[str, str] | None:
-        arm = self.arm
-        if h.psm_fault is not None and h.psm_fault_time > self._acknowledged:
-            return "psm_fault", f"PSM{arm} reported fault {h.psm_fault}"
+        arm, psm = self.arm, h.psm
+        if psm.fault_code is not None and psm.fault_time > self._acknowledged:
+            return "psm_fault", f"PSM{arm} reported fault {psm.fault_code}"
         if new_bus:
             return "bus_error", f"PSM{arm} bus reported {new_bus} error frame(s)"
         if self._send_error_streak >= self.send_error_ticks:
             return "bus_off", f"PSM{arm} bus refused sends on {self._send_error_streak} ticks in a row (bus-off)"
         if self.state not in POWERED:
             return None
-        if h.heartbeat_age > self.heartbeat_timeout:
-            return "heartbeat_lost", f"PSM{arm} heartbeat missing for {h.heartbeat_age * 1e3:.0f} ms"
-        if h.psm_state == "BOOT":
+        if psm.heartbeat_age > self.heartbeat_timeout:
+            return "heartbeat_lost", f"PSM{arm} heartbeat missing for {psm.heartbeat_age * 1e3:.0f} ms"
+        if psm.robot_state == "BOOT":
             return "psm_reboot", f"PSM{arm} heartbeat reports BOOT: the arm rebooted"
-        if h.psm_state != "ENABLED":
-            return "psm_left_enabled", f"PSM{arm} heartbeat reports {h.psm_state} instead of ENABLED"
-        if h.state_age > self.state_timeout:
-            return "feedback_lost", f"PSM{arm} joint state missing for {h.state_age * 1e3:.0f} ms"
+        if psm.robot_state != "ENABLED":
+            return "psm_left_enabled", f"PSM{arm} heartbeat reports {psm.robot_state} instead of ENABLED"
+        if psm.state_age > self.state_timeout:
+            return "feedback_lost", f"PSM{arm} joint state missing for {psm.state_age * 1e3:.0f} ms"
         return None
 
     def evaluate(self, now: float, h: ArmHealth) -> SupervisorState:
@@ -227,13 +218,13 @@ class ArmSupervisor:
         if problem is not None:
             self.fault(now, *problem)
         elif state is SupervisorState.DISABLED:
-            if h.psm_state == "ENABLED" and h.heartbeat_age <= self.heartbeat_timeout:
+            if h.psm.robot_state == "ENABLED" and h.psm.heartbeat_age <= self.heartbeat_timeout:
                 self._go(now, SupervisorState.HOMING, "arm_enabled", "arm enabled")
         elif state is SupervisorState.HOMING:
             if h.homed:
                 self._go(now, SupervisorState.ALIGNING, "homed", "holding the measured joints")
-        elif h.master_age > self.watchdog and (h.master_age != math.inf or state is not SupervisorState.ALIGNING):
-            self._go(now, SupervisorState.HOLD, "master_silent", f"master stream silent for {h.master_age * 1e3:.0f} ms")
+        elif (age := h.master.age) > self.watchdog and (age != math.inf or state is not SupervisorState.ALIGNING):
+            self._go(now, SupervisorState.HOLD, "master_silent", f"master stream silent for {age * 1e3:.0f} ms")
         elif not h.master_valid:
             self._go(now, SupervisorState.HOLD, "master_invalid", "master sample non-finite or not a rotation")
         elif len(self._rejects) == self.reject_limit and now - self._rejects[0] <= self.reject_window:

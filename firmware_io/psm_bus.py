@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import can
 import numpy as np
@@ -67,43 +67,47 @@ class PsmNotReady(RuntimeError):
     """A verb needs something that has not happened yet (no state received, no kinematics)."""
 
 
-class PsmJoints(Protocol):
-    """What the controller uses of one PSM."""
+@dataclass(slots=True)
+class PsmHealth:
+    """What the safety supervisor reads of a PSM each tick.
 
-    rejected: Counter[str]
-    bus_errors: int
-    send_errors: int
-    fault: FaultReport | None  # the latest FAULT frame, with the time it was received
+    A client keeps one instance and refreshes it in place on every `health()` (the
+    controller asks 1000 times a second per arm: no allocation); copy it to keep it.
+    """
+
+    robot_state: str | None = None  # BOOT, DISABLED, ENABLED or FAULT from the heartbeat
+    fault_code: str | None = None  # of the latest FAULT frame, until the next ENABLE
+    fault_time: float = -math.inf  # when the client received that FAULT frame
+    heartbeat_age: float = math.inf
+    state_age: float = math.inf  # s since the newest joint state arrived
+    bus_errors: int = 0  # CAN error frames (cumulative)
+    send_errors: int = 0  # frames the bus refused (cumulative)
+
+
+@runtime_checkable
+class PsmJoints(Protocol):
+    """What the controller uses of one PSM: the real client and any fake share this."""
 
     @property
     def robot_state(self) -> str | None: ...
 
-    @property
-    def fault_code(self) -> str | None: ...
-
     def poll(self) -> None: ...
 
-    def measured_js(self) -> JointState: ...
-
-    def setpoint_js(self) -> JointState: ...
-
-    def measured_cp(self) -> Pose: ...
-
-    def setpoint_cp(self) -> Pose: ...
-
-    def servo_jp(self, q: np.ndarray, jaw: float) -> None: ...
-
-    def servo_cp(self, T: np.ndarray, jaw: float) -> None: ...
-
-    def enable(self) -> None: ...
-
-    def disable(self) -> None: ...
-
-    def estop(self) -> None: ...
+    def health(self) -> PsmHealth: ...
 
     def heartbeat_age(self) -> float: ...
 
     def state_age(self) -> float: ...
+
+    def measured_js(self) -> JointState: ...
+
+    def measured_cp(self) -> Pose: ...
+
+    def servo_jp(self, q: np.ndarray, jaw: float) -> None: ...
+
+    def enable(self) -> None: ...
+
+    def disable(self) -> None: ...
 
 
 class PsmClient:
@@ -119,6 +123,7 @@ class PsmClient:
         self.bus_errors = 0
         self.send_errors = 0
         self.fault: FaultReport | None = None
+        self._health = PsmHealth()
         self._robot_state: str | None = None
         self._state: StateFrame | None = None
         self._state_time = -math.inf
@@ -191,6 +196,19 @@ class PsmClient:
 
     def state_age(self) -> float:
         return self._clock.now() - self._state_time
+
+    def health(self) -> PsmHealth:
+        """State, fault, ages and error counts, refreshed in place (read in this order)."""
+        h, fault = self._health, self.fault
+        h.robot_state = self._robot_state
+        if fault is None:
+            h.fault_code, h.fault_time = None, -math.inf
+        else:
+            h.fault_code, h.fault_time = fault.code, fault.timestamp
+        h.heartbeat_age = self.heartbeat_age()
+        h.state_age = self.state_age()
+        h.bus_errors, h.send_errors = self.bus_errors, self.send_errors
+        return h
 
     def measured_js(self) -> JointState:
         """The latest measured (encoder) joint state; PsmNotReady before the first STATE."""

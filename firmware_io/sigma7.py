@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 import socket
+from collections import Counter
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -36,8 +38,8 @@ from firmware_io.sigma7_frames import (
 
 __all__ = [
     "MAX_FRAME", "ORTHONORMAL_TOL", "REJECT_REASONS", "Buttons", "ForceCommand", "FrameType",
-    "HapticDevice", "SendQueue", "Sigma7Client", "Sigma7State", "StreamDecoder",
-    "encode_force", "encode_frame", "encode_state", "read_available", "state_payload",
+    "ORDERING_REJECTS", "HapticDevice", "MasterHealth", "SendQueue", "Sigma7Client", "Sigma7State", "StreamDecoder",
+    "encode_force", "encode_frame", "encode_state", "integrity_rejects", "read_available", "state_payload",
 ]
 
 _RECV_CHUNK = 65536
@@ -108,6 +110,29 @@ class SendQueue:
         return self.open
 
 
+#: decoder reject reasons that are only refusals (a jittery link reorders frames without
+#: being broken); every other reason counts towards the supervisor's HOLD budget
+ORDERING_REJECTS = ("duplicate_sequence", "old_sequence", "stale_timestamp")
+
+
+def integrity_rejects(rejected: Counter[str]) -> int:
+    """The rejects in a decoder's `rejected` that mean a broken stream (not the ordering ones)."""
+    duplicate, old, stale = ORDERING_REJECTS
+    return rejected.total() - rejected[duplicate] - rejected[old] - rejected[stale]
+
+
+@dataclass(slots=True)
+class MasterHealth:
+    """What the safety supervisor reads of a master each tick.
+
+    A device keeps one instance and refreshes it in place on every `health()` (the
+    controller asks 1000 times a second per arm: no allocation); copy it to keep it.
+    """
+
+    age: float = math.inf  # s since the newest valid sample arrived (inf: none yet)
+    integrity_rejects: int = 0  # decoder rejects that mean a broken stream (cumulative; a reconnect restarts it)
+
+
 @runtime_checkable
 class HapticDevice(Protocol):
     """What the controller needs from a master: the real client and any fake share this."""
@@ -117,6 +142,8 @@ class HapticDevice(Protocol):
     def poll(self) -> Sigma7State | None: ...
 
     def age(self) -> float: ...
+
+    def health(self) -> MasterHealth: ...
 
     def stale(self) -> bool: ...
 
@@ -144,6 +171,7 @@ class Sigma7Client:
         self.received_at = -math.inf  # clock.now() when `latest` arrived
         self.connected = False
         self.bytes_received = 0
+        self._health = MasterHealth()
         self._sock: socket.socket | None = None
         self._tx: SendQueue | None = None
         self._force_sequence = 0
@@ -217,6 +245,13 @@ class Sigma7Client:
     def stale(self) -> bool:
         """True when the latest state is older than the watchdog (or there is none)."""
         return self.age() > self.watchdog
+
+    def health(self) -> MasterHealth:
+        """The age of the latest state and the decoder's integrity rejects, refreshed in place."""
+        h = self._health
+        h.age = self.age()
+        h.integrity_rejects = integrity_rejects(self.decoder.rejected)
+        return h
 
     def send_force(self, force: np.ndarray, torque: np.ndarray, gripper_force: float) -> bool:
         """Send one FORCE frame; ValueError (nothing sent) for a non-finite or misshapen value.

@@ -20,8 +20,9 @@ from controller.link_budget import LinkBudget
 from controller.safety import ArmSupervisor
 from controller.teleop import TeleopMapping
 from firmware_io.clock import SimulatedClock
-from firmware_io.psm_bus import FaultReport, JointState, Pose
+from firmware_io.psm_bus import FaultReport, JointState, PsmHealth, Pose
 from firmware_io.psm_limits import limit_violation
+from firmware_io.sigma7 import MasterHealth, integrity_rejects
 from firmware_io.sigma7_frames import (
     Buttons,
     FrameType,
@@ -43,6 +44,7 @@ class FakeMaster:
         self.latest: Sigma7State | None = None
         self.received_at = -math.inf
         self._wire = bytearray()
+        self._health = MasterHealth()
 
     def send(self, data: bytes) -> None:
         """Bytes that reach the controller's socket before its next poll."""
@@ -65,6 +67,10 @@ class FakeMaster:
     def stale(self) -> bool:
         return self.age() > 0.030
 
+    def health(self) -> MasterHealth:
+        self._health.age, self._health.integrity_rejects = self.age(), integrity_rejects(self.decoder.rejected)
+        return self._health
+
     def send_force(self, force, torque, gripper_force) -> bool:
         return True
 
@@ -84,6 +90,7 @@ class FakePsm:
         self.setpoints: list[tuple[float, list[float]]] = []
         self.commands: list[tuple[float, str]] = []
         self._heartbeat_time = self._state_time = -math.inf
+        self._health = PsmHealth()
 
     def poll(self) -> None:
         now = self.clock.now()
@@ -97,6 +104,14 @@ class FakePsm:
 
     def state_age(self) -> float:
         return self.clock.now() - self._state_time
+
+    def health(self) -> PsmHealth:
+        h = self._health
+        h.robot_state, h.fault_code = self.robot_state, self.fault_code
+        h.fault_time = -math.inf if self.fault is None else self.fault.timestamp
+        h.heartbeat_age, h.state_age = self.heartbeat_age(), self.state_age()
+        h.bus_errors, h.send_errors = self.bus_errors, self.send_errors
+        return h
 
     def measured_js(self) -> JointState:
         m = [q + o for q, o in zip(self.q, self.offset)]
