@@ -23,6 +23,7 @@ from typing import Protocol, runtime_checkable
 import can
 import numpy as np
 
+from firmware_io.bus_drain import drain
 from firmware_io.clock import Clock
 from firmware_io.psm_codec import FaultFrame, HeartbeatFrame, PsmCodec, StateFrame
 from firmware_io.psm_limits import limit_violation
@@ -139,33 +140,24 @@ class PsmClient:
     # --- receiving ------------------------------------------------------------------
     def poll(self) -> None:
         """Drain every frame pending on the bus and update the state; never blocks or raises."""
-        recv, decode, now = self._bus.recv, self._codec.decode, self._clock.now()
-        while True:
-            try:
-                msg = recv(timeout=0)
-            except (can.CanError, OSError):
-                # a broken link (e.g. socketcand's TCP connection): count it; the heartbeat
-                # stops arriving, so the supervisor faults the arm on its own timeout
-                self.rejected["recv_error"] += 1
-                return
-            if msg is None:
-                return
-            if msg.is_error_frame:
-                self.bus_errors += 1
-                continue
-            frame = decode(msg)
-            if frame is None:
-                continue
-            if isinstance(frame, str):
-                self.rejected[frame] += 1
-            elif isinstance(frame, StateFrame):
-                self._on_state(frame, now)
-            elif isinstance(frame, HeartbeatFrame):
-                self._on_heartbeat(frame, now)
-            elif isinstance(frame, FaultFrame):  # the arm is in FAULT now, not at its next heartbeat
-                self.fault, self._robot_state = FaultReport(frame.code, frame.joint, frame.value, now), "FAULT"
-            else:  # a SETPOINT or COMMAND of this arm sent by someone else
-                self.rejected["unexpected_frame"] += 1
+        try:
+            drain(self._bus, self._codec.decode, self._on_frame, self._clock.now(), self)
+        except (can.CanError, OSError):
+            # a broken link (e.g. socketcand's TCP connection): count it; the heartbeat
+            # stops arriving, so the supervisor faults the arm on its own timeout
+            self.rejected["recv_error"] += 1
+
+    def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
+        if isinstance(frame, str):
+            self.rejected[frame] += 1
+        elif isinstance(frame, StateFrame):
+            self._on_state(frame, now)
+        elif isinstance(frame, HeartbeatFrame):
+            self._on_heartbeat(frame, now)
+        elif isinstance(frame, FaultFrame):  # the arm is in FAULT now, not at its next heartbeat
+            self.fault, self._robot_state = FaultReport(frame.code, frame.joint, frame.value, now), "FAULT"
+        else:  # a SETPOINT or COMMAND of this arm sent by someone else
+            self.rejected["unexpected_frame"] += 1
 
     def _on_state(self, frame: StateFrame, now: float) -> None:
         if self._state is not None and not 0 < (frame.sequence - self._state.sequence) % 65536 < 32768:

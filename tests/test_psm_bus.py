@@ -209,6 +209,19 @@ def test_send_failures_are_counted_not_raised():
     bus.shutdown()
 
 
+def test_a_broken_bus_is_counted_on_every_poll_not_raised():
+    """What was received before the link broke stays; each poll of the dead bus counts one recv_error."""
+    peer, mine = can.Bus(interface="virtual", channel="broken-bus"), can.Bus(interface="virtual", channel="broken-bus")
+    client = PsmClient(mine, 1, SimulatedClock())
+    peer.send(PsmCodec(1).heartbeat(1, "ENABLED"))
+    client.poll()
+    mine.shutdown()  # python-can refuses every recv of a closed bus (CanOperationError)
+    client.poll()
+    client.poll()
+    assert client.rejected == {"recv_error": 2} and client.robot_state == "ENABLED"
+    peer.shutdown()
+
+
 _KNOWN_IDS = [m.frame_id for m in load_database().messages]
 
 

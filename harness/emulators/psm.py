@@ -39,6 +39,7 @@ import can
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from firmware_io.bus_drain import drain
 from firmware_io.psm_codec import BUS_JOINTS, CommandFrame, PsmCodec, SetpointFrame
 from firmware_io.psm_limits import JOINT_NAMES, TRACKING_TOLERANCE, limit_violation
 from harness.emulators.cable_stretch import CableStretch
@@ -217,25 +218,20 @@ class EmulatedPsm:
         self._command_motors()
 
     def _read_bus(self, now: float) -> None:
-        recv, decode = self._bus.recv, self._codec.decode
-        while (msg := recv(timeout=0)) is not None:
-            if msg.is_error_frame:
-                self.bus_errors += 1
-                continue
-            frame = decode(msg)
-            if frame is None:
-                continue
-            if isinstance(frame, str):
-                self.rejected[frame] += 1
-                if msg.arbitration_id == self._codec.setpoint_id and frame in _BAD_SETPOINT_REASONS:
-                    if self.state == "ENABLED":
-                        self._fault("BAD_SETPOINT")
-            elif isinstance(frame, SetpointFrame):
-                self._on_setpoint(frame, now)
-            elif isinstance(frame, CommandFrame):
-                self._on_command(frame, now)
-            else:  # STATE, HEARTBEAT or FAULT of this arm from another node
-                self.rejected["unexpected_frame"] += 1
+        drain(self._bus, self._codec.decode, self._on_frame, now, self)
+
+    def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
+        if isinstance(frame, str):
+            self.rejected[frame] += 1
+            if msg.arbitration_id == self._codec.setpoint_id and frame in _BAD_SETPOINT_REASONS:
+                if self.state == "ENABLED":
+                    self._fault("BAD_SETPOINT")
+        elif isinstance(frame, SetpointFrame):
+            self._on_setpoint(frame, now)
+        elif isinstance(frame, CommandFrame):
+            self._on_command(frame, now)
+        else:  # STATE, HEARTBEAT or FAULT of this arm from another node
+            self.rejected["unexpected_frame"] += 1
 
     def _on_command(self, frame: CommandFrame, now: float) -> None:
         if self.state == "BOOT":
