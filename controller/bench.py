@@ -1,57 +1,40 @@
 """Bench files: which devices, real or emulated, the production controller talks to.
 
 A bench file (YAML) names each master's backend and address, each PSM's python-can bus
-and how the camera sees that PSM, and the teleoperation settings. `build_controller`
-opens every device through one registry (`controller.device_registry.BACKENDS`, keyed by
-each device's `backend`),
-so the lock-step rig, a dry run against `ciac-harness emulate` and the lab build the
-same `Controller` in the same way: only the file differs.
+and how the camera sees that PSM, and the teleoperation settings. This module is the
+schema only: `load_bench` validates a file into a `BenchConfig`, `dump_bench` writes one.
+`controller.assembly.build_controller` opens its devices through the registry
+(`controller.device_registry`, keyed by each device's `backend`), so the lock-step rig,
+a dry run against `ciac-harness emulate` and the lab build the same `Controller` in the
+same way: only the file differs.
 
 Pairing is the dVRK's: the right master drives PSM1, the left master PSM2. A bench may
 hold one pair or both. Links without authentication stay on loopback: a sigma.7 master
 elsewhere needs a key (docs/security.md), and no python-can bus may reach a network peer
-off loopback (`controller.device_registry.NETWORK_OPTIONS` says, for every interface
-python-can knows, which option names one: socketcand's `host`, the serial URL
-`socket://host:port` of slcan and its kin); udp_multicast is refused outright. Every number is checked at load (finite, in
+off loopback (`controller.can_options` says, for every interface python-can knows, which
+option names one: socketcand's `host`, the serial URL `socket://host:port` of slcan and
+its kin); udp_multicast is refused outright. Every number is checked at load (finite, in
 range), and a bad file is one `BenchError` line: `file: field.path: what is wrong`.
 """
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from contextlib import ExitStack
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import can
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from controller.controller import ArmLink, Controller
-from controller.device_registry import (  # DeviceOpenError is raised through build_controller: re-exported
-    FORBIDDEN_INTERFACES,
-    DeviceOpenError,
-    Opening,
-    network_peers,
-    open_device,
-)
-from controller.safety import ArmSupervisor
-from controller.teleop import SCALE_RANGE, TeleopMapping
-from firmware_io.clock import Clock
+from controller.can_options import interface_problem, option_problem
+from controller.teleop import SCALE_RANGE
 from firmware_io.net import is_loopback
 
-__all__ = ["PAIRS", "BenchConfig", "BenchError", "CanBusConfig", "DeviceOpenError", "PsmCanConfig",
-           "Sigma7TcpMaster", "TeleopSettings", "build_controller", "dump_bench", "load_bench"]
+__all__ = ["PAIRS", "BenchConfig", "BenchError", "CanBusConfig", "PsmCanConfig", "Sigma7TcpMaster", "TeleopSettings",
+           "dump_bench", "load_bench"]
 
 #: arm -> (master side, PSM name): the right hand drives PSM1, the left PSM2
 PAIRS: dict[int, tuple[str, str]] = {1: ("right", "psm1"), 2: ("left", "psm2")}
-#: what an interface needs beyond `interface` and `channel` (None: any value)
-INTERFACE_NEEDS: dict[str, dict[str, Any]] = {
-    "socketcand": {"host": None, "port": None},
-    "socketcan": {"fd": True},  # the joint bus is CAN FD: 32-byte SETPOINT, 64-byte STATE
-}
 ROTATION_TOL = 1e-6
 #: |translation| of T_camera_psm, m: the endoscope and a PSM base share one operating table
 MAX_CAMERA_DISTANCE = 5.0
@@ -102,27 +85,6 @@ class Sigma7TcpMaster(BaseModel):
         return f"{self.backend} {self.host}:{self.port}"
 
 
-def _number_problem(value: Any) -> str | None:
-    """Why a number among python-can's options is refused (NaN, inf, negative), or None.
-
-    python-can's numeric options (bitrates, queue sizes, timeouts, filter ids) are all >= 0.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    if not math.isfinite(value):
-        return f"{value} is not a finite number"
-    return f"{value} is negative; python-can's numeric options are >= 0" if value < 0 else None
-
-
-def _numbers(value: Any, path: str) -> list[tuple[str, Any]]:
-    """(dotted path, number) for every number in a python-can option (lists and mappings walked)."""
-    if isinstance(value, dict):
-        return [n for key, item in value.items() for n in _numbers(item, f"{path}.{key}")]
-    if isinstance(value, (list, tuple)):
-        return [n for i, item in enumerate(value) for n in _numbers(item, f"{path}.{i}")]
-    return [(path, value)]
-
-
 class CanBusConfig(BaseModel):
     """The keyword arguments of `can.Bus(**kwargs)`: interface, channel and whatever else it takes."""
 
@@ -134,10 +96,9 @@ class CanBusConfig(BaseModel):
     @field_validator("interface")
     @classmethod
     def _known_interface(cls, value: str) -> str:
-        if value in FORBIDDEN_INTERFACES:
-            raise ValueError(f"python-can interface {value!r} is not allowed: {FORBIDDEN_INTERFACES[value]}")
-        if value not in can.VALID_INTERFACES:
-            raise ValueError(f"unknown python-can interface {value!r}; known: {', '.join(sorted(can.VALID_INTERFACES))}")
+        problem = interface_problem(value)
+        if problem is not None:
+            raise ValueError(problem)
         return value
 
     @field_validator("channel")
@@ -152,24 +113,10 @@ class CanBusConfig(BaseModel):
     @model_validator(mode="after")
     def _options(self) -> CanBusConfig:
         """What the interface needs is there, every number is finite and >= 0, every peer is local."""
-        kwargs = self.kwargs()
-        for key, wanted in INTERFACE_NEEDS.get(self.interface, {}).items():
-            if key not in kwargs or (wanted is not None and kwargs[key] != wanted):
-                shown = f"{key}: {str(wanted).lower()}" if wanted is not None else key
-                raise ValueError(f"interface {self.interface} needs {shown}")
-        for key, value in kwargs.items():
-            for path, number in _numbers(value, key):
-                problem = _number_problem(number)
-                if problem is not None:
-                    raise _field_error(path, problem)
-        port = kwargs.get("port")
-        if port is not None and (isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535):
-            raise _field_error("port", f"{port!r} is not a TCP/UDP port (an integer 1 to 65535)")
-        for option, host in network_peers(self.interface, kwargs):
-            if not is_loopback(host):
-                raise _field_error(option, f"{kwargs[option]} is not loopback: a python-can bus stays on "
-                                           "this machine (127.0.0.0/8, ::1, localhost) since its link has no "
-                                           "authentication; run the daemon or serial bridge locally, or tunnel it")
+        problem = option_problem(self.interface, self.kwargs())
+        if problem is not None:
+            option, message = problem
+            raise ValueError(message) if option is None else _field_error(option, message)
         return self
 
     def kwargs(self) -> dict[str, Any]:
@@ -313,36 +260,3 @@ def dump_bench(bench: BenchConfig, header: str = "") -> str:
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     return comment + yaml.safe_dump(bench.model_dump(mode="json", exclude_none=True), sort_keys=False,
                                     default_flow_style=None)
-
-
-def build_controller(
-    bench: BenchConfig,
-    clock: Clock,
-    resources: ExitStack | None = None,
-    wrap_bus: Callable[[int, can.BusABC], can.BusABC] | None = None,
-) -> Controller:
-    """Open every device of `bench` on `clock` and return the controller that drives them.
-
-    The opened links are closed again if any device fails to open; on success they
-    belong to `resources` (closed when it closes) or, without it, to the process.
-    `wrap_bus(arm, bus)` may put a harness shim (latency, loss) around a PSM's bus.
-    """
-    with ExitStack() as opened:
-        ctx = Opening(clock, opened, wrap_bus)
-        links = []
-        for arm, master_config, psm_config in bench.arms():
-            side, psm_name = PAIRS[arm]
-            master = open_device(master_config, f"{side} master", arm, ctx)
-            psm = open_device(psm_config, psm_name, arm, ctx)
-            R_psm_camera = psm_config.rotation.T
-            links.append(ArmLink(
-                arm=arm, master=master, psm=psm,
-                mapping=TeleopMapping(R_psm_camera, bench.teleop.scale),
-                supervisor=ArmSupervisor(arm, master_config.watchdog, bench.teleop.heartbeat_timeout),
-            ))
-        controller = Controller(links)
-        owned = opened.pop_all()
-    if resources is not None:
-        resources.enter_context(owned)
-    return controller
-

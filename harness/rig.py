@@ -16,7 +16,8 @@ import can
 import numpy as np
 
 from controller import kinematics
-from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, TeleopSettings, build_controller
+from controller.assembly import build_controller
+from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, TeleopSettings
 from controller.controller import Controller
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_bus import PsmClient
@@ -133,7 +134,7 @@ def build_rig(
     by default (firmware_io/lockstep_bus.py: python-can's `virtual` semantics without its
     per-frame deep copy), or `virtual` itself; both carry the same bytes.
 
-    The controller is built by `controller.bench.build_controller`, the same path the lab
+    The controller is built by `controller.assembly.build_controller`, the same path the lab
     takes with its own bench file: only the addresses and the bus interface differ.
     """
     clock = SimulatedClock()

@@ -8,9 +8,9 @@ import can
 import numpy as np
 import pytest
 
-from controller.bench import (
-    BenchConfig, CanBusConfig, DeviceOpenError, PsmCanConfig, Sigma7TcpMaster, build_controller,
-)
+from controller.assembly import build_controller
+from controller.bench import BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster
+from controller.device_registry import DeviceOpenError
 from controller import kinematics
 from controller.alignment import aligned_master_rotation
 from controller.safety import SupervisorState

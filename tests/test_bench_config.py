@@ -1,6 +1,8 @@
 """Bench files: the bundled ones load, round-trip, and every mistake is reported with its field."""
 import copy
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import can
@@ -9,8 +11,9 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from controller.bench import BenchConfig, BenchError, CanBusConfig, dump_bench, load_bench
-from controller.device_registry import FORBIDDEN_INTERFACES, NETWORK_OPTIONS, network_peers
+from controller.bench import BenchConfig, BenchError, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, dump_bench, load_bench
+from controller.can_options import FORBIDDEN_INTERFACES, NETWORK_OPTIONS, network_peers
+from controller.device_registry import BACKENDS, backend
 
 BENCHES = Path(__file__).resolve().parent.parent / "harness" / "benches"
 
@@ -108,7 +111,7 @@ def test_python_can_options_pass_through_to_the_bus(emulated):
 # --- every python-can bus stays on loopback -------------------------------------------
 def test_every_python_can_interface_is_classified():
     """A python-can release (or plugin) with a new interface fails here until someone says
-    which of its options, if any, names a network peer (controller.device_registry.NETWORK_OPTIONS)."""
+    which of its options, if any, names a network peer (controller.can_options.NETWORK_OPTIONS)."""
     known = set(can.interfaces.VALID_INTERFACES)
     assert known == set(can.interfaces.BACKENDS)
     assert not set(NETWORK_OPTIONS) & set(FORBIDDEN_INTERFACES)
@@ -237,3 +240,22 @@ def test_a_computed_rotation_with_its_rounding_loads(emulated):
     data = copy.deepcopy(emulated)
     data["psms"]["psm1"]["R_camera_psm"] = [[1.0, 0.0, 0.0], [0.0, -1.0000000000000002, 0.0], [0.0, 0.0, -1.0]]
     assert BenchConfig.model_validate(data).psms["psm1"].rotation[1, 1] == -1.0000000000000002
+
+
+# --- the device registry ------------------------------------------------------------
+def test_every_backend_the_schema_allows_has_an_opener_class_in_the_registry():
+    allowed = {model.model_fields["backend"].annotation.__args__[0] for model in (Sigma7TcpMaster, PsmCanConfig)}
+    assert set(BACKENDS) == allowed == {"sigma7-tcp", "psm-can"}
+    for name, target in BACKENDS.items():
+        opener = backend(name)
+        assert f"{opener.__module__}:{opener.__qualname__}" == target and callable(opener.open)
+
+
+def test_reading_a_bench_file_imports_neither_the_controller_nor_any_device_code():
+    """The schema stands alone: the registry imports a backend's module only when it opens one."""
+    code = ("import sys; from controller.bench import load_bench; "
+            f"load_bench({str(BENCHES / 'lab-example.yaml')!r}); "
+            "print(sorted(m for m in ('controller.controller', 'controller.device_backends', 'firmware_io.psm_bus', "
+            "'firmware_io.sigma7', 'can.interfaces.socketcand') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.bench import build_controller, load_bench
+from controller.assembly import build_controller
+from controller.bench import load_bench
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import Buttons
 from harness.commands.controller import DryRun

@@ -1,6 +1,6 @@
 """`ciac-harness controller --bench FILE`: the production controller at 1 kHz on the monotonic clock.
 
-It builds the controller from a bench file exactly as the lab does (`controller.bench.
+It builds the controller from a bench file exactly as the lab does (`controller.assembly.
 build_controller`), runs `update(now, period)` every millisecond of a deadline loop
 (`harness.emulate.Pacer`, which counts overruns), prints the supervisors' transitions
 as they happen and a status line every second, and at the end the link statistics
@@ -37,7 +37,9 @@ from time import perf_counter
 import can
 import numpy as np
 
-from controller.bench import PAIRS, BenchConfig, BenchError, DeviceOpenError, build_controller, load_bench
+from controller.assembly import build_controller
+from controller.bench import PAIRS, BenchConfig, BenchError, load_bench
+from controller.device_registry import DeviceOpenError
 from controller.controller import Controller
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.psm_bus import PsmNotReady

@@ -1,6 +1,6 @@
 """The production controller on its real links, with devices a fuzzer can script byte by byte.
 
-`ControllerBed` builds the controller exactly as the lab does (`controller.bench.
+`ControllerBed` builds the controller exactly as the lab does (`controller.assembly.
 build_controller` on a bench file's model), for one arm or both: a real `Sigma7Client`
 connected over TCP on 127.0.0.1 to `RawMaster`, which writes whatever bytes it is told (valid STATE frames,
 frames with NaN or bent rotations, garbage), and a real `PsmClient` on a python-can
@@ -27,14 +27,8 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from controller.bench import (
-    PAIRS,
-    BenchConfig,
-    CanBusConfig,
-    PsmCanConfig,
-    Sigma7TcpMaster,
-    build_controller,
-)
+from controller.assembly import build_controller
+from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster
 from controller.controller import Controller
 from controller.surgeme import Surgeme
 from firmware_io.clock import SimulatedClock
