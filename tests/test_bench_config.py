@@ -11,7 +11,9 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from controller.bench import BenchConfig, BenchError, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, dump_bench, load_bench
+from controller.bench import (
+    BenchConfig, BenchError, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, dump_bench, load_bench,
+)
 from controller.can_options import FORBIDDEN_INTERFACES, NETWORK_OPTIONS, network_peers
 from controller.device_registry import BACKENDS, backend
 
