@@ -97,6 +97,8 @@ class SupervisorState(enum.Enum):
 
 #: states in which the arm is powered and supervised (heartbeat, feedback, PSM state)
 POWERED = frozenset({SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED, SupervisorState.HOLD})
+
+
 @dataclass(frozen=True)
 class SafetyEvent:
     time: float

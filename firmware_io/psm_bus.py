@@ -7,8 +7,10 @@ received, so the supervisor can judge staleness (`state_age`, `heartbeat_age`).
 
 Bad traffic is counted, never raised: `rejected` counts decode failures by reason,
 `bus_errors` counts CAN error frames, `send_errors` counts frames the bus refused (the
-PSM's own watchdog makes a lost setpoint safe). Targets are checked before they reach
-the bus: non-finite or out-of-limit joint values raise ValueError.
+PSM's own watchdog makes a lost setpoint safe). `health()` gathers what the safety
+supervisor judges each tick (state, fault, ages, error counts) into one `PsmHealth`
+refreshed in place. Targets are checked before they reach the bus: non-finite or
+out-of-limit joint values raise ValueError.
 
 Cartesian verbs need kinematics, which belongs to the controller; firmware_io may not
 import it, so the controller passes its kinematics in (the `Kinematics` protocol).

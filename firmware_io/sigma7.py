@@ -5,7 +5,9 @@ frames at 1 kHz; the control loop must never wait for them. `Sigma7Client.poll()
 whatever the kernel holds, keeps only the newest valid state, and stamps when it arrived
 on the injected clock, so the watchdog (`stale()`) is a deadline in the controller's own
 time. A lost connection is a state (`connected = False`), not an exception, so the
-supervisor can hold the arm instead of the loop crashing. Frames and the decoder live in
+supervisor can hold the arm instead of the loop crashing; `health()` gives the supervisor
+the sample's age and the decoder's integrity rejects (the ordering rejects of a jittery
+link left out) in one `MasterHealth` refreshed in place. Frames and the decoder live in
 `firmware_io.sigma7_frames` and are re-exported here.
 """
 from __future__ import annotations
