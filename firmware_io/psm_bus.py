@@ -7,8 +7,10 @@ received, so the supervisor can judge staleness (`state_age`, `heartbeat_age`).
 
 Bad traffic is counted, never raised: `rejected` counts decode failures by reason,
 `bus_errors` counts CAN error frames, `send_errors` counts frames the bus refused (the
-PSM's own watchdog makes a lost setpoint safe). Targets are checked before they reach
-the bus: non-finite or out-of-limit joint values raise ValueError.
+PSM's own watchdog makes a lost setpoint safe). `health()` gathers what the safety
+supervisor judges each tick (state, fault, ages, error counts) into one `PsmHealth`
+refreshed in place. Targets are checked before they reach the bus: non-finite or
+out-of-limit joint values raise ValueError.
 
 Cartesian verbs need kinematics, which belongs to the controller; firmware_io may not
 import it, so the controller passes its kinematics in (the `Kinematics` protocol).
@@ -18,11 +20,12 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import can
 import numpy as np
 
+from firmware_io.bus_drain import drain
 from firmware_io.clock import Clock
 from firmware_io.psm_codec import FaultFrame, HeartbeatFrame, PsmCodec, StateFrame
 from firmware_io.psm_limits import limit_violation
@@ -67,43 +70,47 @@ class PsmNotReady(RuntimeError):
     """A verb needs something that has not happened yet (no state received, no kinematics)."""
 
 
-class PsmJoints(Protocol):
-    """What the controller uses of one PSM."""
+@dataclass(slots=True)
+class PsmHealth:
+    """What the safety supervisor reads of a PSM each tick.
 
-    rejected: Counter[str]
-    bus_errors: int
-    send_errors: int
-    fault: FaultReport | None  # the latest FAULT frame, with the time it was received
+    A client keeps one instance and refreshes it in place on every `health()` (the
+    controller asks 1000 times a second per arm: no allocation); copy it to keep it.
+    """
+
+    robot_state: str | None = None  # BOOT, DISABLED, ENABLED or FAULT from the heartbeat
+    fault_code: str | None = None  # of the latest FAULT frame, until the next ENABLE
+    fault_time: float = -math.inf  # when the client received that FAULT frame
+    heartbeat_age: float = math.inf
+    state_age: float = math.inf  # s since the newest joint state arrived
+    bus_errors: int = 0  # CAN error frames (cumulative)
+    send_errors: int = 0  # frames the bus refused (cumulative)
+
+
+@runtime_checkable
+class PsmJoints(Protocol):
+    """What the controller uses of one PSM: the real client and any fake share this."""
 
     @property
     def robot_state(self) -> str | None: ...
 
-    @property
-    def fault_code(self) -> str | None: ...
-
     def poll(self) -> None: ...
 
-    def measured_js(self) -> JointState: ...
-
-    def setpoint_js(self) -> JointState: ...
-
-    def measured_cp(self) -> Pose: ...
-
-    def setpoint_cp(self) -> Pose: ...
-
-    def servo_jp(self, q: np.ndarray, jaw: float) -> None: ...
-
-    def servo_cp(self, T: np.ndarray, jaw: float) -> None: ...
-
-    def enable(self) -> None: ...
-
-    def disable(self) -> None: ...
-
-    def estop(self) -> None: ...
+    def health(self) -> PsmHealth: ...
 
     def heartbeat_age(self) -> float: ...
 
     def state_age(self) -> float: ...
+
+    def measured_js(self) -> JointState: ...
+
+    def measured_cp(self) -> Pose: ...
+
+    def servo_jp(self, q: np.ndarray, jaw: float) -> None: ...
+
+    def enable(self) -> None: ...
+
+    def disable(self) -> None: ...
 
 
 class PsmClient:
@@ -119,6 +126,7 @@ class PsmClient:
         self.bus_errors = 0
         self.send_errors = 0
         self.fault: FaultReport | None = None
+        self._health = PsmHealth()
         self._robot_state: str | None = None
         self._state: StateFrame | None = None
         self._state_time = -math.inf
@@ -134,33 +142,24 @@ class PsmClient:
     # --- receiving ------------------------------------------------------------------
     def poll(self) -> None:
         """Drain every frame pending on the bus and update the state; never blocks or raises."""
-        recv, decode, now = self._bus.recv, self._codec.decode, self._clock.now()
-        while True:
-            try:
-                msg = recv(timeout=0)
-            except (can.CanError, OSError):
-                # a broken link (e.g. socketcand's TCP connection): count it; the heartbeat
-                # stops arriving, so the supervisor faults the arm on its own timeout
-                self.rejected["recv_error"] += 1
-                return
-            if msg is None:
-                return
-            if msg.is_error_frame:
-                self.bus_errors += 1
-                continue
-            frame = decode(msg)
-            if frame is None:
-                continue
-            if isinstance(frame, str):
-                self.rejected[frame] += 1
-            elif isinstance(frame, StateFrame):
-                self._on_state(frame, now)
-            elif isinstance(frame, HeartbeatFrame):
-                self._on_heartbeat(frame, now)
-            elif isinstance(frame, FaultFrame):  # the arm is in FAULT now, not at its next heartbeat
-                self.fault, self._robot_state = FaultReport(frame.code, frame.joint, frame.value, now), "FAULT"
-            else:  # a SETPOINT or COMMAND of this arm sent by someone else
-                self.rejected["unexpected_frame"] += 1
+        try:
+            drain(self._bus, self._codec.decode, self._on_frame, self._clock.now(), self)
+        except (can.CanError, OSError):
+            # a broken link (e.g. socketcand's TCP connection): count it; the heartbeat
+            # stops arriving, so the supervisor faults the arm on its own timeout
+            self.rejected["recv_error"] += 1
+
+    def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
+        if isinstance(frame, str):
+            self.rejected[frame] += 1
+        elif isinstance(frame, StateFrame):
+            self._on_state(frame, now)
+        elif isinstance(frame, HeartbeatFrame):
+            self._on_heartbeat(frame, now)
+        elif isinstance(frame, FaultFrame):  # the arm is in FAULT now, not at its next heartbeat
+            self.fault, self._robot_state = FaultReport(frame.code, frame.joint, frame.value, now), "FAULT"
+        else:  # a SETPOINT or COMMAND of this arm sent by someone else
+            self.rejected["unexpected_frame"] += 1
 
     def _on_state(self, frame: StateFrame, now: float) -> None:
         if self._state is not None and not 0 < (frame.sequence - self._state.sequence) % 65536 < 32768:
@@ -191,6 +190,19 @@ class PsmClient:
 
     def state_age(self) -> float:
         return self._clock.now() - self._state_time
+
+    def health(self) -> PsmHealth:
+        """State, fault, ages and error counts, refreshed in place (read in this order)."""
+        h, fault = self._health, self.fault
+        h.robot_state = self._robot_state
+        if fault is None:
+            h.fault_code, h.fault_time = None, -math.inf
+        else:
+            h.fault_code, h.fault_time = fault.code, fault.timestamp
+        h.heartbeat_age = self.heartbeat_age()
+        h.state_age = self.state_age()
+        h.bus_errors, h.send_errors = self.bus_errors, self.send_errors
+        return h
 
     def measured_js(self) -> JointState:
         """The latest measured (encoder) joint state; PsmNotReady before the first STATE."""
