@@ -29,6 +29,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from controller.bench_sections import CameraSection, CiacSection, RecognitionSection, TaskSection, check_sections
 from controller.controller import ArmLink, Controller
 from controller.device_registry import (  # DeviceOpenError is raised through build_controller: re-exported
     FORBIDDEN_INTERFACES,
@@ -249,6 +250,10 @@ class BenchConfig(BaseModel):
     masters: dict[Literal["right", "left"], Sigma7TcpMaster]
     psms: dict[Literal["psm1", "psm2"], PsmCanConfig]
     teleop: TeleopSettings = TeleopSettings()
+    camera: CameraSection | None = None
+    task: TaskSection | None = None
+    ciac: CiacSection | None = None
+    recognition: RecognitionSection | None = None
 
     @model_validator(mode="after")
     def _complete_pairs(self) -> BenchConfig:
@@ -257,6 +262,7 @@ class BenchConfig(BaseModel):
                 raise ValueError(f"masters.{side} drives psms.{psm}: give both or neither")
         if not self.masters:
             raise ValueError("a bench needs at least one master and its PSM")
+        check_sections(self)
         return self
 
     def arms(self) -> list[tuple[int, Sigma7TcpMaster, PsmCanConfig]]:

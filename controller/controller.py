@@ -34,6 +34,8 @@ from controller.safety import SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
 from controller.tool_motion import ToolMotion
 from controller.vision import MarkerTracker, Refusal, VisionResult
+from controller.vision_worker import VisionWorker
+from controller.workers import INLINE, Processing
 from firmware_io.endoscope import FrameSource
 from firmware_io.psm_bus import PsmNotReady
 from firmware_io.psm_limits import JAW_LIMITS, limit_violation
@@ -41,6 +43,7 @@ from firmware_io.sigma7_frames import ORTHONORMAL_TOL, Buttons, rotation_error
 
 if TYPE_CHECKING:  # torch loads only where a recogniser is really used
     from controller.recognition.online import OnlineSurgemeClassifier
+    from controller.recognition_worker import RecognitionWorker
 
 
 #: seconds between ENABLE requests while an arm still reports DISABLED
@@ -86,7 +89,13 @@ class ControllerEvent:
 
 
 class Controller:
-    """Bimanual teleoperation of two PSMs from two sigma.7 masters."""
+    """Bimanual teleoperation of two PSMs from two sigma.7 masters.
+
+    Marker tracking and the recogniser's forward pass run behind workers
+    (`controller.workers`): `vision` and `recognition` say how their results reach the
+    tick (inline by default; a thread, deterministic in lock-step or as ready at wall
+    clock). Assigning `camera` or `recogniser` gives it a new worker; `close()` joins them.
+    """
 
     def __init__(
         self,
@@ -95,6 +104,8 @@ class Controller:
         camera: CameraInput | None = None,
         recogniser: OnlineSurgemeClassifier | None = None,
         nominal_period: float = 0.001,
+        vision: Processing = INLINE,
+        recognition: Processing = INLINE,
     ) -> None:
         for link in links:
             if link.limiter.nominal_period != nominal_period:
@@ -102,6 +113,11 @@ class Controller:
                                  f"the controller {nominal_period} s")
         self.links = {link.arm: link for link in links}
         self.assistance = assistance or {}
+        self.vision_processing, self.recognition_processing = vision, recognition
+        self.vision: VisionWorker | None = None
+        self.recognition: RecognitionWorker | None = None
+        self._camera: CameraInput | None = None
+        self._recogniser: OnlineSurgemeClassifier | None = None
         self.camera = camera
         self.recogniser = recogniser
         self.timing = LoopTiming(nominal_period)
@@ -109,6 +125,38 @@ class Controller:
         self.events: list[ControllerEvent] = []
         self.repeats: dict[tuple[int, str], int] = {}
         self._episode: dict[int, set[str]] = {arm: set() for arm in self.links}
+
+    # -- the slow steps' workers ---------------------------------------------------------
+    @property
+    def camera(self) -> CameraInput | None:
+        return self._camera
+
+    @camera.setter
+    def camera(self, camera: CameraInput | None) -> None:
+        if self.vision is not None:
+            self.vision.close()
+        self._camera = camera
+        self.vision = VisionWorker(camera.tracker, self.vision_processing) if camera is not None else None
+
+    @property
+    def recogniser(self) -> OnlineSurgemeClassifier | None:
+        return self._recogniser
+
+    @recogniser.setter
+    def recogniser(self, recogniser: OnlineSurgemeClassifier | None) -> None:
+        if self.recognition is not None:
+            self.recognition.close()
+        self._recogniser, self.recognition = recogniser, None
+        if recogniser is not None:
+            from controller.recognition_worker import RecognitionWorker  # imports torch
+
+            self.recognition = RecognitionWorker(recogniser, self.recognition_processing)
+
+    def close(self) -> None:
+        """Join the workers' threads (what is queued is dropped); idempotent."""
+        for worker in (self.vision, self.recognition):
+            if worker is not None:
+                worker.close()
 
     # -- one tick -----------------------------------------------------------------
     def update(self, now: float, period: float) -> None:
@@ -120,30 +168,38 @@ class Controller:
         for link in self.links.values():
             link.master.poll()
             link.psm.poll()
-        if self.camera is not None:
+        if self._camera is not None:
             self._see(now)
-        if self.recogniser is not None and self.recogniser.due(now):
-            self._recognise(now)
+        recognition = self.recognition
+        if recognition is not None:
+            if self._recogniser.due(now):
+                self._recognise(now)
+            recognition.poll(now)
         for link in self.links.values():
             self._update_arm(now, period, link)
 
     def _see(self, now: float) -> None:
-        """Track the markers in a new frame, if one came, and tell the assistance what was seen."""
-        camera = self.camera
+        """Hand a new frame, if one came, to the tracker's worker; tell the assistance what
+        the results that count now saw (the feed's watch times the results)."""
+        camera, vision = self._camera, self.vision
         frame = camera.source.read()
-        if frame is None:
+        if frame is not None:
+            vision.submit(frame, now)
+        results = vision.results(now)
+        if not results:
             if camera.watch.tick(now):
                 self._report(now, 0, "camera_stale", camera.watch.reason)
             return
-        result = camera.tracker.process(frame, now)
-        camera.latest = result
-        if camera.watch.frame(now, result.board.reason in _CAMERA_FAULTS):
-            self._report(now, 0, "camera_ok" if camera.watch.ok else "camera_stale", camera.watch.reason)
-        for assist in self.assistance.values():
-            assist.observe(result.keydot_seen, result.board_seen)
+        for result in results:
+            camera.latest = result
+            if camera.watch.frame(now, result.board.reason in _CAMERA_FAULTS):
+                self._report(now, 0, "camera_ok" if camera.watch.ok else "camera_stale", camera.watch.reason)
+            for assist in self.assistance.values():
+                assist.observe(result.keydot_seen, result.board_seen)
 
     def _recognise(self, now: float) -> None:
-        """Give the recogniser its 20 Hz sample: both masters and both tools (left, right)."""
+        """Give the recogniser its 20 Hz sample: both masters and both tools (left, right);
+        the forward pass runs in its worker."""
         devices = {}
         for arm, link in self.links.items():
             master = link.master.latest
@@ -155,7 +211,7 @@ class Controller:
                 return
             devices[arm] = (master, self._tool_motion[arm].sample(now, pose.T, js.jaw))
         (master_right, psm_right), (master_left, psm_left) = devices[1], devices[2]
-        self.recogniser.update(now, master_left, master_right, psm_left, psm_right)
+        self.recognition.sample(now, master_left, master_right, psm_left, psm_right)
 
     def _report(self, now: float, arm: int, kind: str, detail: str) -> None:
         self.events.append(ControllerEvent(now, arm, kind, detail))

@@ -66,16 +66,24 @@ class OnlineSurgemeClassifier:
         return now >= self._next_due - _TOLERANCE
 
     def push(self, now: float, features: np.ndarray) -> None:
-        """Offer the 28 features of `now`; taken only if a 20 Hz sample is due."""
+        """Offer the 28 features of `now`; taken only if a 20 Hz sample is due, and classified
+        at once (`sample` then `classify` then `deliver`)."""
+        window = self.sample(now, features)
+        if window is not None:
+            self.deliver(self.classify(window))
+
+    def sample(self, now: float, features: np.ndarray) -> np.ndarray | None:
+        """Take the features of `now` if a 20 Hz sample is due; the window to classify (its
+        own copy, W x 28) once the window is full, else None. Cheap: the tick's part."""
         if not self.due(now):
-            return
+            return None
         x = np.asarray(features, dtype=np.float64)
         if x.shape != (N_FEATURES,):
             raise ValueError(f"features must have shape ({N_FEATURES},), got {x.shape}")
         self._schedule(now)
         if not np.isfinite(x).all():
             self.rejects["non_finite"] += 1
-            return
+            return None
         if self._last_sample is not None and now - self._last_sample > MAX_GAP_STEPS * self.period + _TOLERANCE:
             self.rejects["gap_restart"] += 1
             self._filled = 0
@@ -86,11 +94,19 @@ class OnlineSurgemeClassifier:
         self._head = (slot + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
         self.samples += 1
-        if self._filled == self.window:
-            window = torch.from_numpy(self._buffer[self._head:self._head + self.window]).unsqueeze(0)
-            with torch.inference_mode():
-                self.last_probabilities = torch.softmax(self._runner(window)[0], dim=0).numpy()
-            self.post.update(self.last_probabilities)
+        if self._filled < self.window:
+            return None
+        return self._buffer[self._head:self._head + self.window].copy()
+
+    def classify(self, window: np.ndarray) -> np.ndarray:
+        """The class probabilities of one window: the forward pass, safe in a worker thread."""
+        with torch.inference_mode():
+            return torch.softmax(self._runner(torch.from_numpy(window).unsqueeze(0))[0], dim=0).numpy()
+
+    def deliver(self, probabilities: np.ndarray) -> None:
+        """A window's probabilities reach the post-processing filter (and `last_probabilities`)."""
+        self.last_probabilities = probabilities
+        self.post.update(probabilities)
 
     def update(self, now: float, master_left: DeviceMotion, master_right: DeviceMotion,
                psm_left: DeviceMotion, psm_right: DeviceMotion) -> None:

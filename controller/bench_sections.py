@@ -1,0 +1,278 @@
+"""The bench file's sections for the paper's whole system: endoscope, task, C-IAC, recogniser.
+
+`camera`, `task`, `ciac` and `recognition` are optional sections of a bench file
+(`controller.bench.BenchConfig`), validated as strictly as the devices: unknown keys,
+NaN and inf are errors, every number has its physical range, every 4x4 pose must be a
+rigid transform, and `camera.calibration_file` is read with `cv2.FileStorage` at load.
+The rules across sections (`check_sections`): `ciac` needs `task` and PSM1; the Beta
+confidence needs `camera`; `recognition` needs both pairs of arms (its features are both
+masters and both tools). `ciac` with neither `recognition` nor a surgeme source given by
+the caller is refused when the system is built (`controller.system.build_system`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Literal
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+
+from controller.ciac import CiacConfig
+from firmware_io.endoscope import CameraModel
+
+if TYPE_CHECKING:
+    from controller.bench import BenchConfig
+
+__all__ = ["API", "CameraSection", "CiacSection", "Intrinsics", "RecognitionSection", "TaskSection",
+           "check_sections", "ciac_config"]
+
+#: `camera.api` -> the cv2.VideoCapture backend it names
+API: dict[str, int] = {"any": cv2.CAP_ANY, "ffmpeg": cv2.CAP_FFMPEG, "gstreamer": cv2.CAP_GSTREAMER,
+                       "v4l2": cv2.CAP_V4L2}
+#: the same strictness as the device sections of controller.bench
+SECTION = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+POSE_TOL = 1e-6
+#: |translation| of a pose in the camera, m: the endoscope, the PSMs and the pad share one table
+MAX_DISTANCE = 5.0
+#: a task-frame coordinate on the suture pad, m
+TaskMetres = Annotated[float, Field(ge=-1.0, le=1.0)]
+Point3 = tuple[TaskMetres, TaskMetres, TaskMetres]
+Pose = tuple[tuple[float, float, float, float], tuple[float, float, float, float],
+             tuple[float, float, float, float], tuple[float, float, float, float]]
+
+
+def rigid_pose(value: Pose, name: str) -> Pose:
+    """`value` if it is a rigid transform (rotation, det +1; last row 0 0 0 1; translation
+    within MAX_DISTANCE), else ValueError naming `name`."""
+    T = np.array(value, dtype=float)
+    if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"{name} must end with the row [0, 0, 0, 1], got {T[3].tolist()}")
+    R = T[:3, :3]
+    error = float(np.abs(R @ R.T - np.eye(3)).max())
+    if error > POSE_TOL or np.linalg.det(R) < 0.0:
+        raise ValueError(f"the rotation of {name} must be orthonormal with det +1 (within {POSE_TOL}); "
+                         f"|R R^T - I| = {error:.2e}, det = {np.linalg.det(R):+.6f}")
+    if not np.linalg.norm(T[:3, 3]) <= MAX_DISTANCE:
+        raise ValueError(f"the translation of {name} is {np.linalg.norm(T[:3, 3]):.3f} m from the camera; "
+                         f"at most {MAX_DISTANCE} m")
+    return value
+
+
+class Intrinsics(BaseModel):
+    """Pinhole intrinsics, px."""
+
+    model_config = SECTION
+
+    fx: float = Field(..., gt=0.0, le=1e5)
+    fy: float = Field(..., gt=0.0, le=1e5)
+    cx: float = Field(..., ge=0.0, le=1e5)
+    cy: float = Field(..., ge=0.0, le=1e5)
+
+
+def _read_calibration(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """(K, dist) from an OpenCV FileStorage file with `camera_matrix` and `dist_coeffs`."""
+    if not Path(path).is_file():
+        raise ValueError(f"{path!r}: no such calibration file")
+    try:
+        storage = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
+    except cv2.error as error:
+        raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML): "
+                         f"{' '.join(str(error.err).split())}") from None
+    try:
+        if not storage.isOpened():
+            raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML)")
+        K, dist = storage.getNode("camera_matrix").mat(), storage.getNode("dist_coeffs").mat()
+    finally:
+        storage.release()
+    if K is None or K.shape != (3, 3):
+        raise ValueError(f"{path!r}: needs camera_matrix, a 3x3 matrix")
+    if dist is None or dist.size not in (4, 5):
+        raise ValueError(f"{path!r}: needs dist_coeffs, 4 or 5 numbers (k1 k2 p1 p2 [k3])")
+    dist = np.append(dist.ravel(), [0.0] * (5 - dist.size))
+    try:
+        CameraModel(K=K, dist=dist)
+    except ValueError as error:
+        raise ValueError(f"{path!r}: {error}") from None
+    return K.astype(float), dist.astype(float)
+
+
+class CameraSection(BaseModel):
+    """The endoscope: what cv2.VideoCapture opens, its calibration, and PSM1 in its frame."""
+
+    model_config = SECTION
+
+    source: Annotated[str, Field(min_length=1)] | Annotated[int, Field(ge=0, le=255)] = Field(
+        ..., description="URL, GStreamer pipeline, video file, or a device index")
+    api: Literal["any", "ffmpeg", "gstreamer", "v4l2"] = "any"
+    rate_hz: float = Field(30.0, gt=0.0, le=1000.0, description="expected frame rate, Hz")
+    width: int = Field(640, ge=16, le=8192)
+    height: int = Field(480, ge=16, le=8192)
+    intrinsics: Intrinsics | None = None
+    distortion: tuple[float, float, float, float, float] | None = Field(
+        None, description="k1 k2 p1 p2 k3 (absent: none); only with intrinsics")
+    calibration_file: str | None = Field(None, min_length=1, description="OpenCV FileStorage: camera_matrix, dist_coeffs")
+    T_camera_psm1: Pose = Field(..., description="PSM1's base in the camera, from registration")
+    _K: np.ndarray = PrivateAttr()
+    _dist: np.ndarray = PrivateAttr()
+
+    @field_validator("distortion")
+    @classmethod
+    def _distortion(cls, value: tuple | None) -> tuple | None:
+        if value is not None and not all(abs(v) <= 100.0 for v in value):
+            raise ValueError(f"distortion coefficients lie within +-100, got {list(value)}")
+        return value
+
+    @field_validator("T_camera_psm1")
+    @classmethod
+    def _pose(cls, value: Pose) -> Pose:
+        return rigid_pose(value, "T_camera_psm1")
+
+    @model_validator(mode="after")
+    def _calibration(self) -> CameraSection:
+        if (self.intrinsics is None) == (self.calibration_file is None):
+            raise ValueError("give exactly one of intrinsics (with distortion) or calibration_file")
+        if self.calibration_file is not None:
+            if self.distortion is not None:
+                raise ValueError("distortion comes from calibration_file: give one or the other")
+            try:
+                self._K, self._dist = _read_calibration(self.calibration_file)
+            except ValueError as error:
+                raise _at("calibration_file", str(error)) from None
+        else:
+            i = self.intrinsics
+            if not (i.cx <= self.width and i.cy <= self.height):
+                raise _at("intrinsics", f"the principal point ({i.cx}, {i.cy}) lies outside the "
+                                        f"{self.width}x{self.height} image")
+            self._K = np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+            self._dist = np.array(self.distortion if self.distortion is not None else [0.0] * 5, dtype=float)
+        return self
+
+    def camera_model(self) -> CameraModel:
+        """The calibration as the tracker uses it."""
+        return CameraModel(width=self.width, height=self.height, K=self._K.copy(), dist=self._dist.copy())
+
+
+class TaskSection(BaseModel):
+    """The suture pad (ChArUco task frame) in the camera, its entry points and the paradigms' heights."""
+
+    model_config = SECTION
+
+    T_camera_task: Pose = Field(..., description="the board in the camera at setup")
+    entry_points: tuple[Point3, ...] = Field(..., min_length=1, max_length=8, description="task frame, m")
+    positioning_height: float = Field(0.004, gt=0.0, le=0.2, description="m above the pad")
+    handoff_height: float = Field(0.02, gt=0.0, le=0.2, description="m above the pad")
+    pull_height: float = Field(0.01, gt=0.0, le=0.2, description="m above the pad")
+    throws: int = Field(4, ge=1, le=8, description="throws of the suture, at most one per entry point")
+
+    @field_validator("T_camera_task")
+    @classmethod
+    def _pose(cls, value: Pose) -> Pose:
+        return rigid_pose(value, "T_camera_task")
+
+    @model_validator(mode="after")
+    def _enough_points(self) -> TaskSection:
+        if self.throws > len(self.entry_points):
+            raise _at("throws", f"{self.throws} throws need as many entry points, "
+                                f"entry_points has {len(self.entry_points)}")
+        return self
+
+
+class CiacSection(BaseModel):
+    """C-IAC on PSM1: the fields of harness CiacSettings, and CiacConfig's re-index and frame timeout."""
+
+    model_config = SECTION
+
+    confidence: Literal["beta", "ramp"] = "beta"
+    ramp_duration: float = Field(2.0, gt=0.0, le=600.0, description="s for the ramp to reach lam_max")
+    lam_max: float = Field(0.8, gt=0.0, le=1.0)
+    beta_window: int = Field(30, ge=1, le=10000, description="frames in the Beta confidence's window")
+    beta_w1: float = Field(1.0, gt=0.0, le=1e6)
+    beta_w0: float = Field(1.0, gt=0.0, le=1e6)
+    L1: float = Field(100.0, gt=0.0, le=1e5, description="operator stiffness, N/m")
+    L2: float = Field(2.0, ge=0.0, le=1e4, description="operator viscosity, N s/m")
+    lead: float = Field(0.05, ge=0.0, le=1.0, description="prediction horizon (the link delay), s")
+    turn_rate: float = Field(0.5, gt=0.0, le=10.0, description="fastest autonomous turn, rad/s")
+    intent_backend: Literal["filterpy", "scalar"] = "filterpy"
+    workspace_lo: Point3 = (-0.03, -0.06, -0.01)
+    workspace_hi: Point3 = (0.12, 0.06, 0.06)
+    reindex_on_handback: bool = True
+    frame_timeout: float | None = Field(None, gt=0.0, le=10.0,
+                                        description="s without a frame before autonomy stops (beta only; default 0.1)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CiacSection:
+        if not all(lo < hi for lo, hi in zip(self.workspace_lo, self.workspace_hi)):
+            raise _at("workspace_hi", f"workspace_lo {list(self.workspace_lo)} must lie below workspace_hi "
+                                      f"{list(self.workspace_hi)} on every axis")
+        if self.frame_timeout is not None and self.confidence != "beta":
+            raise _at("frame_timeout", "only with confidence: beta (the ramp does not watch the camera)")
+        return self
+
+    @property
+    def timeout(self) -> float | None:
+        """CiacConfig.frame_timeout: the given one or 0.1 s with the Beta confidence, None with the ramp."""
+        if self.confidence != "beta":
+            return None
+        return self.frame_timeout if self.frame_timeout is not None else 0.1
+
+
+class RecognitionSection(BaseModel):
+    """The online surgeme Transformer and the paper's EMA + threshold after it."""
+
+    model_config = SECTION
+
+    model: str = Field(..., min_length=1, description="model file (.srm), relative to the working directory")
+    ema_window: int = Field(10, ge=1, le=1000, description="EMA span in steps")
+    threshold: float = Field(0.8, ge=0.0, le=1.0, description="EMA a class must reach to be emitted")
+    rate_hz: float = Field(20.0, gt=0.0, le=1000.0, description="sampling rate; must be the model's")
+
+    @field_validator("model")
+    @classmethod
+    def _exists(cls, value: str) -> str:
+        if not Path(value).is_file():
+            raise ValueError(f"{value!r}: no such model file")
+        return value
+
+
+def _at(field: str, message: str) -> ValidationError:
+    """A ValueError at `field` of the model being validated (pydantic prefixes the model's path)."""
+    from controller.bench import _field_error  # bench imports this module for its fields
+
+    return _field_error(field, message)
+
+
+def ciac_config(bench: BenchConfig, dt: float = 0.001) -> CiacConfig:
+    """The CiacConfig of `bench` (ciac and task sections) for a controller ticking every `dt` s."""
+    ciac, task, camera = bench.ciac, bench.task, bench.camera
+    rate = {} if camera is None else {"frame_period": 1.0 / camera.rate_hz}
+    return CiacConfig(
+        entry_points=tuple(tuple(float(v) for v in p) for p in task.entry_points),
+        workspace_lo=ciac.workspace_lo, workspace_hi=ciac.workspace_hi,
+        positioning_height=task.positioning_height, handoff_height=task.handoff_height,
+        pull_height=task.pull_height, dt=dt, L1=ciac.L1, L2=ciac.L2, lead=ciac.lead, turn_rate=ciac.turn_rate,
+        intent_backend=ciac.intent_backend, reindex_on_handback=ciac.reindex_on_handback,
+        frame_timeout=ciac.timeout, **rate)
+
+
+def check_sections(bench: BenchConfig) -> None:
+    """The rules across sections (ValueError naming the section); called by BenchConfig's validator."""
+    if bench.recognition is not None and len(bench.masters) != 2:
+        raise _at("recognition", "the recogniser reads both masters and both tools: give both pairs of arms")
+    psm1 = bench.psms.get("psm1")
+    if bench.camera is not None and psm1 is not None and psm1.T_camera_psm is not None:
+        if not np.allclose(psm1.T_camera_psm, bench.camera.T_camera_psm1, rtol=0.0, atol=1e-9):
+            raise _at("camera", "T_camera_psm1 and psms.psm1.T_camera_psm differ: one registration, one pose")
+    if bench.ciac is None:
+        return
+    if psm1 is None:
+        raise _at("ciac", "C-IAC assists PSM1: give masters.right and psms.psm1")
+    if bench.task is None:
+        raise _at("ciac", "C-IAC needs the task section (entry points, heights)")
+    if bench.ciac.confidence == "beta" and bench.camera is None:
+        raise _at("ciac", "the Beta confidence needs the camera section (or confidence: ramp)")
+    try:
+        ciac_config(bench)
+    except ValidationError as error:
+        problem = "; ".join(e["msg"].removeprefix("Value error, ") for e in error.errors(include_url=False))
+        raise _at("ciac", f"the task's points and heights against the workspace: {problem}") from None
