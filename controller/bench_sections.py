@@ -24,8 +24,8 @@ from firmware_io.endoscope import CameraModel
 if TYPE_CHECKING:
     from controller.bench import BenchConfig
 
-__all__ = ["API", "CameraSection", "CiacSection", "Intrinsics", "RecognitionSection", "TaskSection",
-           "check_sections", "ciac_config"]
+__all__ = ["API", "CameraSection", "CiacSection", "Intrinsics", "RecognitionSection", "T_camera_psm1",
+           "TaskSection", "check_sections", "ciac_config", "rigid_pose"]
 
 #: `camera.api` -> the cv2.VideoCapture backend it names
 API: dict[str, int] = {"any": cv2.CAP_ANY, "ffmpeg": cv2.CAP_FFMPEG, "gstreamer": cv2.CAP_GSTREAMER,
@@ -76,9 +76,8 @@ def _read_calibration(path: str) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path!r}: no such calibration file")
     try:
         storage = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
-    except cv2.error as error:
-        raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML): "
-                         f"{' '.join(str(error.err).split())}") from None
+    except (cv2.error, SystemError):  # OpenCV's parser error (its binding may wrap it in SystemError)
+        raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML)") from None
     try:
         if not storage.isOpened():
             raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML)")
@@ -102,8 +101,7 @@ class CameraSection(BaseModel):
 
     model_config = SECTION
 
-    source: Annotated[str, Field(min_length=1)] | Annotated[int, Field(ge=0, le=255)] = Field(
-        ..., description="URL, GStreamer pipeline, video file, or a device index")
+    source: str | int = Field(..., description="URL, GStreamer pipeline, video file, or a device index")
     api: Literal["any", "ffmpeg", "gstreamer", "v4l2"] = "any"
     rate_hz: float = Field(30.0, gt=0.0, le=1000.0, description="expected frame rate, Hz")
     width: int = Field(640, ge=16, le=8192)
@@ -115,6 +113,17 @@ class CameraSection(BaseModel):
     T_camera_psm1: Pose = Field(..., description="PSM1's base in the camera, from registration")
     _K: np.ndarray = PrivateAttr()
     _dist: np.ndarray = PrivateAttr()
+
+    @field_validator("source", mode="before")
+    @classmethod
+    def _source(cls, value: object) -> str | int:
+        if isinstance(value, bool) or not isinstance(value, (str, int)):
+            raise ValueError(f"a URL, GStreamer pipeline, video file or device index, got {value!r}")
+        if isinstance(value, str) and not value.strip():
+            raise ValueError("an empty source: give a URL, GStreamer pipeline, video file or device index")
+        if isinstance(value, int) and not 0 <= value <= 255:
+            raise ValueError(f"device index {value}: a V4L2 index is 0 to 255")
+        return value
 
     @field_validator("distortion")
     @classmethod
@@ -242,6 +251,13 @@ def _at(field: str, message: str) -> ValidationError:
     return _field_error(field, message)
 
 
+def T_camera_psm1(bench: BenchConfig) -> np.ndarray:
+    """PSM1's base in the camera: `camera.T_camera_psm1`, else `psms.psm1.T_camera_psm`."""
+    if bench.camera is not None:
+        return np.array(bench.camera.T_camera_psm1, dtype=float)
+    return np.array(bench.psms["psm1"].T_camera_psm, dtype=float)
+
+
 def ciac_config(bench: BenchConfig, dt: float = 0.001) -> CiacConfig:
     """The CiacConfig of `bench` (ciac and task sections) for a controller ticking every `dt` s."""
     ciac, task, camera = bench.ciac, bench.task, bench.camera
@@ -271,6 +287,8 @@ def check_sections(bench: BenchConfig) -> None:
         raise _at("ciac", "C-IAC needs the task section (entry points, heights)")
     if bench.ciac.confidence == "beta" and bench.camera is None:
         raise _at("ciac", "the Beta confidence needs the camera section (or confidence: ramp)")
+    if bench.camera is None and psm1.T_camera_psm is None:
+        raise _at("ciac", "C-IAC needs PSM1's pose in the camera: camera.T_camera_psm1 or psms.psm1.T_camera_psm")
     try:
         ciac_config(bench)
     except ValidationError as error:
