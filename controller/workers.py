@@ -20,6 +20,8 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
+#: slack for float rounding of tick times when a result's due time is compared with `now`, s
+_TOLERANCE = 1e-9
 J = TypeVar("J")
 R = TypeVar("R")
 
@@ -97,7 +99,7 @@ class Worker(Generic[J, R]):
         while jobs:
             head = jobs[0]
             if wait:
-                if head.due > now:
+                if head.due > now + _TOLERANCE:
                     break
             elif not head.future.done():
                 break
