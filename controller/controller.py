@@ -14,6 +14,11 @@ reported once per switch or episode.
 
 The kinds, when each is detected and what follows, are tabled in `controller.safety`.
 
+Marker tracking and the recogniser's forward pass are not run on the tick: `_see` hands
+each new frame to a `VisionWorker`, `_recognise` each 20 Hz window to a
+`RecognitionWorker` (controller.workers), and the tick acts on their results when they
+count.
+
 Joint commands: every setpoint is within the joint limits and within
 JOINT_VELOCITY_LIMITS * min(period, 2 * nominal) of the previous one, per joint.
 """
@@ -160,7 +165,8 @@ class Controller:
 
     # -- one tick -----------------------------------------------------------------
     def update(self, now: float, period: float) -> None:
-        """Read every device, decide, and command; never blocks."""
+        """Read every device, decide, and command; never blocks at wall clock (in lock-step a
+        tick waits for a worker's result that counts at its time: controller.workers)."""
         late = self.timing.tick(now, period)
         if late is not None:
             self._report(now, 0, "overrun", f"tick {late * 1e3:.2f} ms after the last "

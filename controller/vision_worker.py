@@ -48,10 +48,10 @@ class VisionWorker:
             counters.dropped += self._worker.drop_queued()
         self._worker.submit((frame, now), now)
 
-    def results(self, now: float) -> list[VisionResult]:
-        """The results that count at `now`, oldest first (usually none)."""
+    def results(self, now: float) -> list[VisionResult] | tuple[()]:
+        """The results that count at `now`, oldest first (usually none: no allocation then)."""
         if not self._worker.pending:
-            return []
+            return ()
         out = [result for _, result in self._worker.take(now)]
         counters = self.counters
         counters.processed += len(out)

@@ -10,6 +10,10 @@ at the first sample, and the rest are ignored. A sample with non-finite numbers 
 counted and skipped; a silence longer than MAX_GAP_STEPS periods empties the window
 (a window across a gap is not 3 s of motion), while the emitted class is held.
 
+`push` is `sample` (the tick's part: the 20 Hz grid, the window), `classify` (the
+forward pass, which `controller.recognition_worker` runs in a thread) and `deliver`
+(the filter); the controller calls the three apart.
+
 Latency: eager `nn.TransformerEncoder` at batch 1 costs about 1.25 ms here, much of it
 Python dispatch around the fused encoder-layer kernel. The classifier therefore runs a
 frozen TorchScript trace of the same module (the same aten ops, 0.7 ms here), with one
