@@ -150,3 +150,39 @@ def test_a_jobs_exception_reaches_the_tick_that_takes_its_result():
         with pytest.raises(ValueError, match="bad frame 7"):
             worker.take(0.0)
         worker.close()
+
+
+def test_at_wall_clock_a_window_that_comes_while_the_forward_pass_runs_is_a_missed_step():
+    from controller.recognition.model import load_model
+    from controller.recognition.online import OnlineSurgemeClassifier
+    from controller.recognition_worker import RecognitionWorker
+    from harness.rig import hand_state
+
+    recogniser = OnlineSurgemeClassifier(load_model(MODEL))
+    forward, started, release = recogniser.classify, threading.Event(), threading.Event()
+
+    def gated(window):  # the real forward pass, held until the test lets it finish
+        started.set()
+        release.wait(10.0)
+        return forward(window)
+
+    recogniser.classify = gated
+    worker = RecognitionWorker(recogniser, Processing(threaded=True, deterministic=False))
+    rng = np.random.default_rng(4)
+    try:
+        for k in range(recogniser.window + 2):  # 20 Hz samples: the window fills at the 60th
+            now = k * recogniser.period
+            hands = [hand_state(np.zeros(3), rng.normal(0.0, 0.05, 3)) for _ in range(4)]
+            worker.sample(now, *hands)
+            worker.poll(now)
+            if k == recogniser.window - 1:
+                assert started.wait(10.0)  # the first window is in the forward pass
+        assert (worker.counters.steps, worker.counters.missed) == (3, 2)
+        assert recogniser.last_probabilities is None and recogniser.samples == recogniser.window + 2
+        release.set()
+        while recogniser.last_probabilities is None:
+            worker.poll(10.0) or started.wait(0.001)
+        np.testing.assert_allclose(recogniser.last_probabilities.sum(), 1.0, rtol=1e-6)
+    finally:
+        release.set()
+        worker.close()
