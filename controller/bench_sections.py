@@ -111,8 +111,9 @@ class CameraSection(BaseModel):
         None, description="k1 k2 p1 p2 k3 (absent: none); only with intrinsics")
     calibration_file: str | None = Field(None, min_length=1, description="OpenCV FileStorage: camera_matrix, dist_coeffs")
     T_camera_psm1: Pose = Field(..., description="PSM1's base in the camera, from registration")
-    _K: np.ndarray = PrivateAttr()
-    _dist: np.ndarray = PrivateAttr()
+    # the calibration as plain tuples, so that two equal sections compare equal
+    _K: tuple[tuple[float, ...], ...] = PrivateAttr()
+    _dist: tuple[float, ...] = PrivateAttr()
 
     @field_validator("source", mode="before")
     @classmethod
@@ -145,7 +146,7 @@ class CameraSection(BaseModel):
             if self.distortion is not None:
                 raise ValueError("distortion comes from calibration_file: give one or the other")
             try:
-                self._K, self._dist = _read_calibration(self.calibration_file)
+                K, dist = _read_calibration(self.calibration_file)
             except ValueError as error:
                 raise _at("calibration_file", str(error)) from None
         else:
@@ -153,13 +154,14 @@ class CameraSection(BaseModel):
             if not (i.cx <= self.width and i.cy <= self.height):
                 raise _at("intrinsics", f"the principal point ({i.cx}, {i.cy}) lies outside the "
                                         f"{self.width}x{self.height} image")
-            self._K = np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
-            self._dist = np.array(self.distortion if self.distortion is not None else [0.0] * 5, dtype=float)
+            K = np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+            dist = np.array(self.distortion if self.distortion is not None else [0.0] * 5, dtype=float)
+        self._K, self._dist = tuple(map(tuple, K.tolist())), tuple(dist.tolist())
         return self
 
     def camera_model(self) -> CameraModel:
         """The calibration as the tracker uses it."""
-        return CameraModel(width=self.width, height=self.height, K=self._K.copy(), dist=self._dist.copy())
+        return CameraModel(width=self.width, height=self.height, K=np.array(self._K), dist=np.array(self._dist))
 
 
 class TaskSection(BaseModel):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from controller.bench import BenchError, load_bench
+from controller.bench import BenchError, dump_bench, load_bench
 from harness.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -172,6 +172,9 @@ def test_the_valid_system_bench_loads_with_its_numbers(tmp_path):
     np.testing.assert_array_equal(model.K, [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]])
     np.testing.assert_array_equal(model.dist, [-0.08, 0.02, 0.0, 0.0, 0.0])
     assert (bench.task.throws, bench.ciac.timeout, bench.recognition.ema_window) == (4, 0.1, 10)
+    again = tmp_path / "again.yaml"
+    again.write_text(dump_bench(bench))
+    assert load_bench(again) == bench  # the four sections round-trip through dump_bench
     ramp = system_bench()
     ramp["ciac"].update(confidence="ramp")
     ramp["ciac"].pop("frame_timeout")
