@@ -109,7 +109,8 @@ class CameraSection(BaseModel):
     intrinsics: Intrinsics | None = None
     distortion: tuple[float, float, float, float, float] | None = Field(
         None, description="k1 k2 p1 p2 k3 (absent: none); only with intrinsics")
-    calibration_file: str | None = Field(None, min_length=1, description="OpenCV FileStorage: camera_matrix, dist_coeffs")
+    calibration_file: str | None = Field(None, min_length=1,
+                                         description="OpenCV FileStorage: camera_matrix, dist_coeffs")
     T_camera_psm1: Pose = Field(..., description="PSM1's base in the camera, from registration")
     # the calibration as plain tuples, so that two equal sections compare equal
     _K: tuple[tuple[float, ...], ...] = PrivateAttr()

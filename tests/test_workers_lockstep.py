@@ -7,6 +7,7 @@ import threading
 
 import numpy as np
 import pytest
+
 from controller.workers import INLINE, LOCKSTEP, Processing, Worker
 from harness.runner import run_scenario
 from harness.scenarios import load_scenario
