@@ -87,9 +87,7 @@ def _confidence_numbers(confidence) -> dict:
 
 @pytest.mark.parametrize("name", ["target-reaching", "target-reaching-camera"])
 def test_ciac_from_the_bench_equals_the_harness_wiring_field_by_field(name):
-    scenario = load_scenario(name)
-    if name == "target-reaching-camera":
-        scenario = scenario.model_copy(update={"ciac": scenario.ciac.model_copy(update={"confidence": "beta"})})
+    scenario = load_scenario(name)  # the study's ramp without the endoscope; the Beta confidence with it
     assert scenario.period == 0.001
     surgemes = SimpleNamespace(current=lambda now: Surgeme.POSITIONING)
     with ExitStack() as stack:
@@ -105,10 +103,9 @@ def test_ciac_from_the_bench_equals_the_harness_wiring_field_by_field(name):
     assert ours.blender.config.model_dump() == theirs.blender.config.model_dump()
     assert _confidence_numbers(ours.blender.confidence) == _confidence_numbers(theirs.blender.confidence)
     assert _confidence_numbers(ours.blender.confidence)["kind"] == scenario.ciac.confidence
-    # the same pose through the camera frame: equal to rounding (the rig will give the camera-frame poses)
+    # the same pose through the camera frame: equal to rounding only (1e-16 here), which is
+    # enough to change a lock-step command digest: see the note of issue 12's report
     np.testing.assert_allclose(ours.T_psm_task, theirs.T_psm_task, rtol=0.0, atol=1e-15)
-    print(f"{name}: T_psm_task bit-equal: {np.array_equal(ours.T_psm_task, theirs.T_psm_task)}, "
-          f"max |diff| {np.abs(ours.T_psm_task - theirs.T_psm_task).max():.3g}")
 
 
 def test_the_system_bench_builds_camera_recogniser_and_ciac_and_joins_its_threads():
