@@ -24,8 +24,9 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from controller.bench_fields import STRICT, Pose, Rotation3, check_rotation, field_error, rigid_pose
+from controller.bench_sections import CameraSection, CiacSection, RecognitionSection, TaskSection, check_sections
 from controller.can_options import interface_problem, option_problem
 from controller.teleop import SCALE_RANGE
 from firmware_io.net import is_loopback
@@ -35,28 +36,11 @@ __all__ = ["PAIRS", "BenchConfig", "BenchError", "CanBusConfig", "PsmCanConfig",
 
 #: arm -> (master side, PSM name): the right hand drives PSM1, the left PSM2
 PAIRS: dict[int, tuple[str, str]] = {1: ("right", "psm1"), 2: ("left", "psm2")}
-ROTATION_TOL = 1e-6
-#: |translation| of T_camera_psm, m: the endoscope and a PSM base share one operating table
-MAX_CAMERA_DISTANCE = 5.0
-
-#: every model of the schema: unknown keys and NaN / inf are errors wherever they appear
-STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-#: an entry of a rotation matrix, with the slack that computed rotations carry (-1.0000000000000002)
-Unit = Annotated[float, Field(ge=-1.0 - ROTATION_TOL, le=1.0 + ROTATION_TOL)]
-Metres = Annotated[float, Field(ge=-MAX_CAMERA_DISTANCE, le=MAX_CAMERA_DISTANCE)]
-Row3 = tuple[Unit, Unit, Unit]
-Row4 = tuple[Unit, Unit, Unit, Metres]
 Port = Annotated[int, Field(ge=1, le=65535)]
 
 
 class BenchError(ValueError):
     """A bench file that does not validate; the message names the file and the field."""
-
-
-def _field_error(field: str, message: str) -> ValidationError:
-    """An error at `field` of the model being validated (pydantic prefixes the model's own path)."""
-    return ValidationError.from_exception_data("bench", [InitErrorDetails(
-        type=PydanticCustomError("bench_field", message), loc=(field,), input=None)])
 
 
 class Sigma7TcpMaster(BaseModel):
@@ -116,7 +100,7 @@ class CanBusConfig(BaseModel):
         problem = option_problem(self.interface, self.kwargs())
         if problem is not None:
             option, message = problem
-            raise ValueError(message) if option is None else _field_error(option, message)
+            raise ValueError(message) if option is None else field_error(option, message)
         return self
 
     def kwargs(self) -> dict[str, Any]:
@@ -128,13 +112,6 @@ class CanBusConfig(BaseModel):
         return f"{self.interface}{where} channel {self.channel}"
 
 
-def _rotation(R: np.ndarray, name: str) -> None:
-    error = float(np.abs(R @ R.T - np.eye(3)).max())
-    if error > ROTATION_TOL or np.linalg.det(R) < 0.0:
-        raise ValueError(f"{name} must be a rotation (orthonormal, det +1 within {ROTATION_TOL}); "
-                         f"|R R^T - I| = {error:.2e}, det = {np.linalg.det(R):+.6f}")
-
-
 class PsmCanConfig(BaseModel):
     """A PSM on a python-can bus speaking firmware_io/psm.dbc, and its pose as the camera sees it."""
 
@@ -142,24 +119,21 @@ class PsmCanConfig(BaseModel):
 
     backend: Literal["psm-can"]
     bus: CanBusConfig
-    R_camera_psm: tuple[Row3, Row3, Row3] | None = Field(None, description="rotation of the PSM base in the camera")
-    T_camera_psm: tuple[Row4, Row4, Row4, Row4] | None = Field(None, description="full pose, e.g. from registration")
+    R_camera_psm: Rotation3 | None = Field(None, description="rotation of the PSM base in the camera")
+    T_camera_psm: Pose | None = Field(None, description="full pose, e.g. from registration")
 
     @field_validator("R_camera_psm")
     @classmethod
     def _is_rotation(cls, value: tuple | None) -> tuple | None:
         if value is not None:
-            _rotation(np.array(value), "R_camera_psm")
+            check_rotation(np.array(value), "R_camera_psm")
         return value
 
     @field_validator("T_camera_psm")
     @classmethod
     def _is_pose(cls, value: tuple | None) -> tuple | None:
         if value is not None:
-            T = np.array(value)
-            if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
-                raise ValueError(f"T_camera_psm must end with the row [0, 0, 0, 1], got {T[3].tolist()}")
-            _rotation(T[:3, :3], "the rotation of T_camera_psm")
+            rigid_pose(value, "T_camera_psm")
         return value
 
     @model_validator(mode="after")
@@ -196,6 +170,10 @@ class BenchConfig(BaseModel):
     masters: dict[Literal["right", "left"], Sigma7TcpMaster]
     psms: dict[Literal["psm1", "psm2"], PsmCanConfig]
     teleop: TeleopSettings = TeleopSettings()
+    camera: CameraSection | None = None
+    task: TaskSection | None = None
+    ciac: CiacSection | None = None
+    recognition: RecognitionSection | None = None
 
     @model_validator(mode="after")
     def _complete_pairs(self) -> BenchConfig:
@@ -204,6 +182,7 @@ class BenchConfig(BaseModel):
                 raise ValueError(f"masters.{side} drives psms.{psm}: give both or neither")
         if not self.masters:
             raise ValueError("a bench needs at least one master and its PSM")
+        check_sections(self)
         return self
 
     def arms(self) -> list[tuple[int, Sigma7TcpMaster, PsmCanConfig]]:
