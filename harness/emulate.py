@@ -45,7 +45,7 @@ from harness.foxglove_channels import transform
 from harness.foxglove_hand import FoxgloveHand
 from harness.live import LiveView
 from harness.operators.min_jerk import Submovement
-from harness.rig import aim_joints, hand_state
+from harness.lockstep.rig import aim_joints, hand_state
 from harness.scene import Scene
 
 PERIOD = 0.001

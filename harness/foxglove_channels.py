@@ -32,7 +32,7 @@ from firmware_io.endoscope import CameraModel, Frame
 from firmware_io.psm_bus import PsmNotReady
 from harness.emulators.endoscope import EndoscopeConfig
 from harness.recording import Recorder
-from harness.rig import ARMS, Rig
+from harness.lockstep.rig import ARMS, Rig
 from harness.scene import Scene
 
 JPEG_QUALITY = 80  # about 20 kB a 640 x 480 frame: a 15-minute run at 10 Hz stays near 200 MB

@@ -25,7 +25,7 @@ from firmware_io.psm_codec import PsmCodec
 from firmware_io.sigma7 import encode_state
 from harness.emulators.psm import PsmWorld
 from harness.emulators.pybullet_quiet import p
-from harness.rig import ARMS, hand_state
+from harness.lockstep.rig import ARMS, hand_state
 
 _channel_ids = itertools.count()
 

@@ -1,4 +1,5 @@
-"""The package split is a contract: controller -> firmware_io only; firmware_io -> neither."""
+"""The package split is a contract: controller -> firmware_io only; firmware_io -> neither;
+the harness in layers (pyproject.toml)."""
 import subprocess
 import sys
 from pathlib import Path
@@ -11,4 +12,4 @@ def test_import_contracts_hold():
     result = subprocess.run([str(lint), "--config", str(ROOT / "pyproject.toml")], cwd=ROOT,
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "2 kept, 0 broken" in result.stdout
+    assert "3 kept, 0 broken" in result.stdout

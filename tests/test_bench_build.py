@@ -22,7 +22,7 @@ from harness.emulators.can_link import ImpairedBus
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle, settle_forces
-from harness.rig import aim_joints, hand_state
+from harness.lockstep.rig import aim_joints, hand_state
 from harness.scene import Scene
 
 PERIOD = 0.001

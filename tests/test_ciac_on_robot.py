@@ -7,8 +7,8 @@ from controller.ciac_assist import CiacAssistance
 from controller.confidence import LinearRampConfidence
 from controller.surgeme import Surgeme
 from controller.teleop import R_CAMERA_MASTER
-from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands
+from harness.lockstep.rig import aligned_hands, build_rig, hand_state
+from harness.reaching.runner import _start_joints, _to_world
 from harness.scenarios import load_scenario
 
 

@@ -22,7 +22,7 @@ from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ControllerBed
 from harness.fuzzing.controller_machine import KEY, ControllerMachine, run_controller_fuzz
 from harness.fuzzing.setpoint_judge import VELOCITY_BOUND
-from harness.rig import aim_joints
+from harness.lockstep.rig import aim_joints
 
 EXAMPLES, STEPS = 200, 20
 ARM = 1

@@ -26,7 +26,7 @@ from harness.emulate import PERIOD, EmulatedDvrk, EmulatePorts, Pacer
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import RealtimeSigma7Service
 from harness.emulators.socketcand_server import Limits
-from harness.rig import hand_state
+from harness.lockstep.rig import hand_state
 
 CLI = [sys.executable, "-m", "harness.cli"]
 

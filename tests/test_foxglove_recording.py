@@ -19,7 +19,7 @@ from firmware_io.endoscope import CameraModel, Frame
 from harness import cli
 from harness.recording import RECORDING, read_recording
 from harness.report_pictures import CONTACT_SHEET, LAMBDA_TIMELINE, draw_detections, moments, write_pictures
-from harness.runner import run_scenario
+from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
 from harness.suture.runner import run_suture
 

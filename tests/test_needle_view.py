@@ -8,10 +8,10 @@ from scipy.spatial.transform import Rotation
 from controller import markers
 from firmware_io.endoscope import CameraModel
 from harness.commands.vision import park_joints, view_joints
-from harness.emulators.camera_link import LockstepCamera
+from harness.lockstep.camera_link import LockstepCamera
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ImageOutlines, ScenePoses
-from harness.rig import build_rig
-from harness.runner import _start_joints, _to_world
+from harness.lockstep.rig import build_rig
+from harness.reaching.runner import _start_joints, _to_world
 from harness.scenarios import load_scenario
 from harness.scene import Scene
 from harness.suture.needle import Needle, NeedleGeometry

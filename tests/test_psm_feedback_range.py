@@ -13,7 +13,7 @@ import pytest
 from controller.safety import SupervisorState
 from firmware_io.sigma7_frames import Buttons
 from harness.fuzzing.controller_bed import ControllerBed
-from harness.rig import aim_joints
+from harness.lockstep.rig import aim_joints
 
 ARM = 1
 

@@ -160,7 +160,7 @@ def test_stitches_recordings_are_written_atomically(tmp_path, monkeypatch):
 KILLED_RUN = r"""
 import os, signal, sys
 from pathlib import Path
-from harness.runner import run_scenario
+from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
 
 class KillAt:

@@ -124,7 +124,7 @@ import os, signal, sys
 from pathlib import Path
 from harness.atomic import atomic_folder
 from harness.recording import RECORDING
-from harness.runner import run_scenario
+from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
 
 class Faults:

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands
+from harness.lockstep.rig import aligned_hands, build_rig, hand_state
+from harness.reaching.runner import _start_joints, _to_world
 from harness.scenarios import load_scenario
 
 

@@ -4,8 +4,8 @@ import pytest
 
 from controller.safety import SupervisorState
 from harness.recording import read_messages
-from harness.rig import build_rig, hand_state
-from harness.runner import _start_joints, _to_world, aligned_hands, run_scenario
+from harness.lockstep.rig import aligned_hands, build_rig, hand_state
+from harness.reaching.runner import _start_joints, _to_world, run_scenario
 from harness.scenarios import load_scenario
 
 

@@ -129,7 +129,7 @@ def test_surgeme_and_throw_times_from_transitions():
 
 
 def _push_view(world: SutureWorld, tip_height: float, inserted: bool):
-    from harness.operators.suture import View
+    from harness.suture.operator import View
 
     entry = world.to_world(world.throws[0].entry)
     tip = entry + world.T_world_task[:3, 2] * tip_height
@@ -142,8 +142,8 @@ def _push_view(world: SutureWorld, tip_height: float, inserted: bool):
 @pytest.mark.parametrize("tip_height, inserted, stage", [(0.010, False, "position"), (0.0005, False, "push"),
                                                          (0.010, True, "push")])
 def test_a_push_that_leaves_the_needle_out_of_the_tissue_goes_back_to_positioning(world, tip_height, inserted, stage):
-    from harness.operators.skill import skill_level
-    from harness.operators.suture import SutureOperator
+    from harness.suture.skill import skill_level
+    from harness.suture.operator import SutureOperator
 
     operator = SutureOperator(skill_level("novice"), world, np.eye(3), np.eye(3), 0.3, 1, seed=1,
                               hand_rotations={1: np.eye(3), 2: np.eye(3)})

@@ -14,7 +14,7 @@ import torch
 from controller.recognition.features import KINEMATIC_COLUMNS, Normalisation
 from controller.recognition.model import SurgemeTransformer, save_model
 from controller.surgeme import Surgeme
-from harness.operators.skill import SKILLS, SutureSkill
+from harness.suture.skill import SKILLS, SutureSkill
 from harness.scenarios import Scenario, load_scenario
 from harness.suture.report import write_suture_run_report
 from harness.suture.runner import ROW_EVERY, run_suture

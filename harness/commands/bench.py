@@ -17,8 +17,9 @@ import numpy as np
 
 from harness.atomic import write_atomic
 from harness.cli_types import non_negative_int, output_file
-from harness.runner import run_scenario
-from harness.scenarios import ReachingTask, load_scenario
+from harness.reaching.runner import run_scenario
+from harness.reaching.task import ReachingTask
+from harness.scenarios import load_scenario
 from harness.speed_floor import measure_floor
 
 

@@ -1,11 +1,11 @@
 """`ciac-harness run SCENARIO`: one lock-step run with a result table and a report folder.
 
-Target reaching runs through `harness.runner.run_scenario`; a suture scenario
-(`task.kind: four_throw_suture`) through `harness.suture.runner.run_suture`, which also
-takes the operator's skill, a recogniser model file and the number of throws. The run
-and its report go into `<out>.partial`, which replaces the report folder when the run
-ends, completed or not (`completed` in result.json says which); a run that raises leaves
-the previous folder as it was (`harness.atomic.atomic_folder`).
+The scenario's `task.kind` picks the task (`harness.task_kinds`): target reaching
+(`harness.reaching.runner.run_scenario`) or the suture (`harness.suture.runner.run_suture`,
+which also takes the operator's skill, a recogniser model file and the number of throws).
+The run and its report go into `<out>.partial`, which replaces the report folder when the
+run ends, completed or not (`completed` in result.json says which); a run that raises
+leaves the previous folder as it was (`harness.atomic.atomic_folder`).
 """
 from __future__ import annotations
 
@@ -21,10 +21,8 @@ from harness.cli_types import (int_at_least, model_file, non_negative_float, non
 from harness.exit_status import BadInput
 from harness.live import DEFAULT_PORT, live_view
 from harness.recording import RECORDING
-from harness.report import result_table, write_report
-from harness.runner import run_scenario
 from harness.scenarios import load_scenario
-from harness.suture.task import SutureTask
+from harness.task_kinds import task_kind
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,42 +48,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = args.out or Path("reports") / f"{scenario.name}-{args.controller}-s{args.seed}"
-    if isinstance(scenario.task, SutureTask):
-        return _suture(args, scenario, out)
+    kind = task_kind(scenario.task.kind)
     for flag, value in (("--model", args.model), ("--throws", args.throws)):
-        if value is not None:
+        if value is not None and flag[2:] not in kind.options:
             raise BadInput(f"{flag}: only for suture scenarios; {args.scenario} is {scenario.task.kind}")
-    with live_view(args.live) as live, atomic_folder(out, RECORDING) as folder:
-        result = run_scenario(scenario, seed=args.seed, out_dir=folder, controller=args.controller,
-                              record_images=args.record_images, live=live)
-        result = dataclasses.replace(result, recording=str(out / RECORDING))  # where the folder goes
-        write_report(result, folder)
-    print(result_table(result))
-    print(f"\n{result.sim_time_s:.1f} s simulated at {result.real_time_factor:.1f}x real time; report in {out}/")
-    if args.json:
-        write_atomic(args.json, json.dumps(result.to_json(), indent=2).encode())
-    return 0 if result.completed else 1
-
-
-def _suture(args: argparse.Namespace, scenario, out: Path) -> int:
-    from harness.suture.report import result_table as suture_table
-    from harness.suture.report import write_suture_run_report
-    from harness.suture.runner import run_suture
-
-    try:
-        scenario.task.throws_to_run(args.throws)
-    except ValueError as error:
-        raise BadInput(f"--throws: {error}") from None
+    if "throws" in kind.options:
+        try:
+            scenario.task.throws_to_run(args.throws)
+        except ValueError as error:
+            raise BadInput(f"--throws: {error}") from None
+    options = {name: getattr(args, name) for name in sorted(kind.options)}
     with live_view(args.live) as live, atomic_folder(out, RECORDING) as folder:
         try:
-            result = run_suture(scenario, seed=args.seed, controller=args.controller, skill=args.skill,
-                                out_dir=folder, model=args.model, throws=args.throws,
-                                record_images=args.record_images, live=live)
+            result = kind.run(scenario, args.seed, controller=args.controller, out_dir=folder,
+                              record_images=args.record_images, live=live, **options)
         except ModelFileError as error:  # the weights, which the flag's header check does not load
             raise BadInput(f"--model: {error}") from None
-        result = dataclasses.replace(result, recording=str(out / RECORDING))
-        write_suture_run_report(result, folder)
-    print(suture_table(result))
+        result = dataclasses.replace(result, recording=str(out / RECORDING))  # where the folder goes
+        kind.write_report(result, folder)
+    print(kind.result_table(result))
     print(f"\n{result.sim_time_s:.1f} s simulated in {result.wall_time_s:.1f} s wall "
           f"({result.real_time_factor:.2f}x real time); report in {out}/")
     if args.json:

@@ -34,7 +34,8 @@ from harness.exit_status import BadInput
 from harness.jobs import Backend, Job, JobsFailed, run_jobs
 from harness.jobs.runner import CLUSTER_HELP
 from harness.jobs.store import JobStore
-from harness.scenarios import ReachingTask, load_scenario
+from harness.reaching.task import ReachingTask
+from harness.scenarios import load_scenario
 from harness.study.jobs import default_jobs_dir, reaching_study_jobs, suture_study_jobs
 from harness.study.reaching import run_reaching
 from harness.study.report import write_reaching_report, write_suture_report

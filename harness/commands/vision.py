@@ -49,8 +49,8 @@ from harness.emulators.endoscope_faults import (
     FaultyEndoscope,
 )
 from harness.emulators.psm import EmulatedPsm, PsmWorld
-from harness.rig import aim_joints
-from harness.runner import PSM2_PARK
+from harness.lockstep.rig import aim_joints
+from harness.reaching.runner import PSM2_PARK
 from harness.scene import Scene
 
 PAPER_MEAN = (0.652, 0.933, 0.843, 2.510, 2.299, 1.238)

@@ -10,7 +10,7 @@ from harness.emulators.endoscope_faults import CoverTarget, FeedFault
 from harness.emulators.latency import DelayLine, LinkImpairment
 from harness.faults.injector import Injector
 from harness.faults.spec import FaultInjection
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 from harness.scenarios import Scenario
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from harness.faults.spec import Expectation, Reaction
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 
 
 @dataclass(frozen=True)

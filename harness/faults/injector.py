@@ -11,7 +11,7 @@ from __future__ import annotations
 from firmware_io.sigma7 import Sigma7State
 from harness.faults.bus import BusProbe
 from harness.faults.spec import FaultInjection
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 from harness.scenarios import Scenario
 
 

@@ -26,7 +26,7 @@ from harness.faults.psm_faults import (
     TrackingError,
 )
 from harness.faults.spec import FaultInjection
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 
 
 class LoopOverrun(Injector):

@@ -16,7 +16,7 @@ from harness.emulators.latency import LinkImpairment
 from harness.faults import wire
 from harness.faults.injector import Injector
 from harness.faults.spec import FaultInjection
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 
 #: kind -> the mutation it puts on the socket, from (at, params)
 MUTATIONS: dict[str, Callable[[float, dict], wire.FrameMutation]] = {

@@ -13,7 +13,7 @@ from firmware_io.psm_limits import TRACKING_TOLERANCE
 from firmware_io.sigma7 import Sigma7State
 from harness.faults.injector import Injector
 from harness.faults.spec import FaultInjection
-from harness.rig import Rig
+from harness.lockstep.rig import Rig
 
 
 class PsmKnob(Injector):

@@ -1,4 +1,4 @@
-"""One fault run: the base scenario through the real runner, the fault injected, the wire
+"""One fault run: the base scenario through its task's runner (`harness.task_kinds`), the fault injected, the wire
 tapped, the reaction detected, the setpoints checked; the result is one matrix row.
 
 `FaultSession` is the runner's tick hook: before the first tick it puts a `BusProbe` on
@@ -20,10 +20,9 @@ from harness.faults.injectors import build_injector
 from harness.faults.master_faults import Sigma7WireFault
 from harness.faults.matrix import FaultRow
 from harness.faults.spec import FaultScenario
-from harness.rig import ARMS, Rig
-from harness.runner import TickHook, run_scenario
-from harness.suture.runner import run_suture
-from harness.suture.task import SutureTask
+from harness.lockstep.rig import ARMS, Rig
+from harness.lockstep.task import TickHook
+from harness.task_kinds import task_kind
 
 #: violations kept per row for the reader (all are counted)
 SHOWN_VIOLATIONS = 5
@@ -108,10 +107,7 @@ def run_fault(fault: FaultScenario, seed: int = 1, hooks: Sequence[TickHook] = (
     session = FaultSession(fault, injector)
     wall = time.perf_counter()  # reported only, never used to decide anything
     try:
-        if isinstance(scenario.task, SutureTask):
-            run_suture(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
-        else:
-            run_scenario(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
+        task_kind(scenario.task.kind).run(scenario, seed, controller=fault.controller, hooks=[*hooks, session])
     finally:
         for probe in session.probes.values():
             probe.close()

@@ -41,7 +41,7 @@ from harness.emulate import PARKED_TIPS
 from harness.fuzzing.budget import budget
 from harness.fuzzing.controller_bed import ControllerBed, Hand, Surgemes
 from harness.fuzzing.setpoint_judge import PERIOD, ControllerFuzzReport, SetpointJudge
-from harness.rig import aim_joints
+from harness.lockstep.rig import aim_joints
 from harness.scene import Scene
 
 SCENE = Scene()

@@ -19,7 +19,7 @@ def reaching_jobs(scenario: str, participants: int, first_seed: int) -> list[tup
 
 def run_reaching(job: tuple[str, int, str]) -> dict[str, Any]:
     """One participant's run under one controller, as the figures the statistics need."""
-    from harness.runner import run_scenario
+    from harness.reaching.runner import run_scenario
     from harness.scenarios import load_scenario
 
     scenario_name, seed, controller = job

@@ -1,6 +1,6 @@
 """C-IAC and the surgeme source of a suture run.
 
-The suture's C-IAC (`harness.ciac_wiring.psm1_ciac`, as in target reaching) is given the
+The suture's C-IAC (`harness.lockstep.ciac_wiring.psm1_ciac`, as in target reaching) is given the
 four throws' entry points, the surgeme from the online classifier or the operator's
 ground truth (no experimenter's button), and a Positioning height that
 follows from the needle: the tool-tip height with the needle's tip pressing `PRESS` into
@@ -13,9 +13,9 @@ from pathlib import Path
 
 from controller.ciac_assist import CiacAssistance
 from controller.surgeme import Surgeme, SurgemeSource
-from harness.ciac_wiring import psm1_ciac
-from harness.rig import Rig
-from harness.scenarios import Scenario
+from harness.lockstep.ciac_wiring import psm1_ciac
+from harness.lockstep.rig import Rig
+from harness.lockstep.settings import ScenarioBase
 from harness.suture.world import PRESS, SutureWorld
 
 
@@ -37,7 +37,7 @@ def load_recogniser(path: Path):
     return OnlineSurgemeClassifier(load_model(path))
 
 
-def suture_ciac(scenario: Scenario, world: SutureWorld, rig: Rig, surgemes: SurgemeSource) -> CiacAssistance:
-    """C-IAC on PSM1 for the suture (`harness.ciac_wiring`), at the needle's Positioning height."""
+def suture_ciac(scenario: ScenarioBase, world: SutureWorld, rig: Rig, surgemes: SurgemeSource) -> CiacAssistance:
+    """C-IAC on PSM1 for the suture (`harness.lockstep.ciac_wiring`), at the needle's Positioning height."""
     return psm1_ciac(scenario, rig, surgemes, [throw.entry for throw in world.throws],
                      float(world.throws[0].grasp[2]) - PRESS, world.task.handoff_height)

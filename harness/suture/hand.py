@@ -23,7 +23,7 @@ import numpy as np
 from controller.paradigms import axis_angle, rotation_about
 from firmware_io.sigma7 import Buttons, Sigma7State
 from harness.operators.min_jerk import min_jerk_profile
-from harness.operators.reaching import _TREMOR_AXES
+from harness.operators.skill import TREMOR_AXES
 
 
 _ZERO = np.zeros(3)
@@ -148,7 +148,7 @@ class Hand:
             position, velocity, rotation, omega = self.position, _ZERO, self.rotation, _ZERO
         amplitude, w, phase = self.tremor
         tremor, tremor_rate = [], []
-        for ratio, p in _TREMOR_AXES:
+        for ratio, p in TREMOR_AXES:
             angle = w * ratio * now + phase + p
             tremor.append(amplitude * math.sin(angle))
             tremor_rate.append(amplitude * w * ratio * math.cos(angle))

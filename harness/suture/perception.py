@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from controller.paradigms import rotation_about
-from harness.operators.skill import SutureSkill
+from harness.suture.skill import SutureSkill
 
 
 class Display:

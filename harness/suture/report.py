@@ -1,6 +1,6 @@
-"""Report folder of a suture run: summary.md, result.json, timeline.png and the pictures of
-`harness.report_pictures` (endoscope contact sheet, lambda per axis) (written atomically;
-the folder itself is replaced whole by `ciac-harness run`, `harness.atomic.atomic_folder`).
+"""Report folder of a suture run: the metrics table, timeline.png and the common part
+(`harness.lockstep.report_folder`: result.json, the endoscope contact sheet and lambda per
+axis, summary.md).
 
 The figure is the paper's Fig. 5(d, e) for one run: the ground-truth surgeme over time
 with the classifier's prediction (when a model ran) and lambda below, and the two tool
@@ -8,7 +8,6 @@ tips' paths seen from above with the entry and exit marks.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -18,18 +17,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from controller.surgeme import Surgeme  # noqa: E402
-from harness.recording import RECORDING, read_messages  # noqa: E402
-from harness.report_pictures import write_pictures  # noqa: E402
-from harness.atomic import save_png, write_atomic  # noqa: E402
+from harness.atomic import save_png  # noqa: E402
+from harness.lockstep.report_folder import fmt as _fmt  # noqa: E402
+from harness.lockstep.report_folder import tool_tips, write_report_folder  # noqa: E402
 from harness.suture.runner import SutureResult  # noqa: E402
 
 #: the paper's Table III (novices: traditional, C-IAC), for the summary
 PAPER_NOVICES = {"push_perpendicularity_deg": (28.83, 7.27), "total_time_s": (892.18, 652.55),
                  "throw_time_s": (222.70, 155.94)}
-
-
-def _fmt(value: float | None, digits: int = 2) -> str:
-    return "-" if value is None or value != value else f"{value:.{digits}f}"
 
 
 def result_table(result: SutureResult) -> str:
@@ -66,14 +61,10 @@ def _plot(result: SutureResult, recording: Path, path: Path) -> None:
     ax.legend(loc="upper left", fontsize=7)
     top = axes[1]
     if result.recording:
-        tips = {1: [], 2: []}
-        for topic, _, payload in read_messages(recording, {"/psm1/tool_world_truth", "/psm2/tool_world_truth"}):
-            for arm in (1, 2):
-                if topic == f"/psm{arm}/tool_world_truth":
-                    tips[arm].append(np.asarray(payload["T"])[:3, 3])
+        tips = tool_tips(recording)
         for arm, colour in ((1, "tab:blue"), (2, "tab:orange")):
-            if tips[arm]:
-                data = np.array(tips[arm]) * 1e3
+            if len(tips[arm]):
+                data = tips[arm][:, 1:] * 1e3
                 top.plot(data[:, 0], data[:, 1], color=colour, lw=0.7, label=f"PSM{arm} tip")
     marks = [(e["point"], e["kind"]) for e in result.needle_events if e["kind"] in ("inserted", "emerged")]
     for point, kind in marks:
@@ -86,13 +77,7 @@ def _plot(result: SutureResult, recording: Path, path: Path) -> None:
 
 
 def write_suture_run_report(result: SutureResult, out_dir: Path) -> Path:
-    """Write summary.md, result.json and timeline.png into `out_dir`; returns the folder.
-
-    The figure reads the recording in `out_dir`, as `harness.report.write_report` does."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(out_dir / "result.json", json.dumps(result.to_json(), indent=2).encode())
-    _plot(result, out_dir / RECORDING, out_dir / "timeline.png")
-    pictures = write_pictures(out_dir / RECORDING, out_dir) if result.recording else []
+    """Write summary.md, result.json and timeline.png into `out_dir`; returns the folder."""
     trad, ciac = PAPER_NOVICES["push_perpendicularity_deg"]
     summary = [
         f"# {result.scenario}: {result.controller} teleoperation, {result.skill} operator, seed {result.seed}",
@@ -106,9 +91,6 @@ def write_suture_run_report(result: SutureResult, out_dir: Path) -> Path:
         f"{result.real_time_factor:.2f}x real time",
         f"- surgeme source for C-IAC: {result.surgeme_source}",
         f"- needle events: {len(result.needle_events)}; controller and safety events: {len(result.controller_events)}",
-        "",
-        "Recording: `run.mcap` (opens in Foxglove; layout in docs/foxglove/). Figures: "
-        + ", ".join(f"`{name}`" for name in ["timeline.png", *pictures]) + ".",
     ]
-    write_atomic(out_dir / "summary.md", ("\n".join(summary) + "\n").encode())
-    return out_dir
+    return write_report_folder(out_dir, result.to_json(), summary, "timeline.png",
+                               lambda recording, path: _plot(result, recording, path), recorded=bool(result.recording))

@@ -1,6 +1,7 @@
 """The lock-step four-throw suture: both hands, both arms, the needle, C-IAC, the metrics.
 
-Each 1 ms tick the operator's two hands publish through the delayed sigma.7 links, both
+`SutureRun` is the suture's `Task` for `harness.lockstep.episode.run_episode`; `run_suture`
+runs it. Each 1 ms tick the operator's two hands publish through the delayed sigma.7 links, both
 PSMs servo in pybullet, the endoscope renders when a frame is due, and the production
 controller acts (traditional teleoperation, or C-IAC on PSM1 with its surgeme from the
 online classifier when a model is given, else from the operator's ground truth). Every
@@ -10,7 +11,6 @@ kinematic columns and the timeline are kept. Only the real-time figure reads a c
 """
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,19 +23,20 @@ from controller.recognition.features import KINEMATIC_COLUMNS
 from controller.surgeme import Surgeme
 from controller.teleop import R_CAMERA_MASTER
 from controller.tool_motion import ToolMotion
-from harness.emulators.camera_link import LockstepCamera
-from harness.emulators.latency import DelayLine, LinkImpairment
-from harness.operators.skill import SutureSkill, skill_level
-from harness.operators.suture import SutureOperator, View
+from firmware_io.sigma7 import Sigma7State
 from harness.foxglove_channels import RunChannels
-from harness.recording import RECORDING, Mirror, Recorder
-from harness.rig import ARMS, Rig, aim_joints, build_rig
-from harness.runner import EventLog, TickHook, aligned_hands, record_arms, record_ciac, run_events
-from harness.scenarios import Scenario
+from harness.lockstep.episode import run_episode
+from harness.lockstep.records import record_arms, record_ciac
+from harness.lockstep.rig import ARMS, Rig, aim_joints, aligned_hands
+from harness.lockstep.settings import ScenarioBase
+from harness.lockstep.task import Episode, TickHook
+from harness.recording import Mirror, Recorder
 from harness.suture.assist import GroundTruthSurgemes, load_recogniser, suture_ciac
 from harness.suture.metrics import online_accuracy, perpendicularity_deg, stats, surgeme_times, throw_times
 from harness.suture.needle import Needle
 from harness.suture.needle_view import NeedleView
+from harness.suture.operator import SutureOperator, View
+from harness.suture.skill import SutureSkill, skill_level
 from harness.suture.task import SutureTask
 from harness.suture.world import SutureWorld
 
@@ -109,140 +110,143 @@ def _row(hands: dict, T_base_tool: dict[int, np.ndarray], motion: dict[int, Tool
     return row
 
 
-def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", skill: str | SutureSkill = "expert",
-               out_dir: Path | None = None, model: Path | None = None, throws: int | None = None,
-               hooks: Sequence[TickHook] = (), record_images: float = 10.0, live: Mirror | None = None) -> SutureResult:
+class SutureRun:
+    """The suture's `Task` (harness.lockstep.task): both hands, the needle, the metrics.
+    The display shows a `View` of the ground truth every `STATE_EVERY` ticks."""
+
+    def __init__(self, scenario: ScenarioBase, seed: int, controller: str = "traditional",
+                 skill: str | SutureSkill = "expert", model: Path | None = None, throws: int | None = None) -> None:
+        task = scenario.task
+        if not isinstance(task, SutureTask):
+            raise ValueError(f"scenario {scenario.name!r} is not a suture (task.kind {task.kind!r})")
+        if controller not in ("traditional", "ciac"):
+            raise ValueError(f"unknown controller {controller!r}: traditional or ciac")
+        self.scenario, self.seed, self.controller, self.model = scenario, seed, controller, model
+        self.n_throws = task.throws_to_run(throws)
+        self.level = skill if isinstance(skill, SutureSkill) else skill_level(skill)
+        self.skill_name = "custom" if isinstance(skill, SutureSkill) else skill
+        self.world = SutureWorld(task, scenario.scene)
+        self.joints = _start_joints(self.world, scenario.scene, task)
+        self.T_psm_world = {arm: np.linalg.inv(scenario.scene.T_world_psm(arm)) for arm in ARMS}
+        self.motion = {arm: ToolMotion() for arm in ARMS}
+        self.perp: list[float] = []
+        self.times: list[float] = []
+        self.truth: list[int] = []
+        self.predicted: list[int] = []
+        self.lambdas: list[float] = []
+        self.rows: list[np.ndarray] = []
+        self._throw_seen = 1
+
+    def start_joints(self) -> dict[int, np.ndarray]:
+        return self.joints
+
+    def reset(self, rig: Rig) -> Sequence:
+        scenario, world = self.scenario, self.world
+        scene = scenario.scene
+        self.rig = rig
+        R_world_hand = scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
+        self.operator = SutureOperator(self.level, world, R_world_hand, scene.T_world_camera[:3, :3],
+                                       scenario.controller.scale, self.n_throws, self.seed,
+                                       aligned_hands(rig, self.joints), assisted=self.controller == "ciac")
+        self.recogniser = load_recogniser(self.model) if self.model is not None else None
+        rig.controller.recogniser = self.recogniser
+        source = self.recogniser if self.recogniser is not None else GroundTruthSurgemes(self.operator)
+        self.assist = None
+        if self.controller == "ciac":
+            self.assist = rig.controller.assistance[1] = suture_ciac(scenario, world, rig, source)
+        self.needle = Needle(world.needle, world.T_task_world, world.throws[0].entry, scenario.task.grasp_distance)
+        self.needle.T_world_needle = rig.T_world_tip(self.needle.holder)  # in the CHENA for the frames before its first update
+        return [NeedleView(self.needle)]
+
+    @property
+    def done(self) -> bool:
+        return self.operator.done
+
+    def describe(self) -> str:
+        return f"{self.scenario.name}, {self.controller}, {self.skill_name} operator, seed {self.seed}"
+
+    def hands(self, now: float, seen: View | None) -> dict[int, Sigma7State]:
+        operator = self.operator
+        if operator.throw != self._throw_seen:
+            self._throw_seen = operator.throw
+            self.needle.new_throw(self.world.throws[self._throw_seen - 1].entry)
+        self._hands = operator.update(now, seen)
+        return self._hands
+
+    def after_tick(self, now: float, tick: int, rig: Rig) -> View | None:
+        """Every `STATE_EVERY` ticks: the needle follows the ground truth, the display gets a
+        `View`, Push's perpendicularity is sampled, and every `ROW_EVERY` a 20 Hz row is kept."""
+        if tick % STATE_EVERY:
+            return None
+        needle, operator = self.needle, self.operator
+        T_tool = self._T_tool = {arm: rig.T_world_tip(arm) for arm in ARMS}
+        jaws = {arm: float(rig.emulated_psms[arm].true_joint_positions()[6]) for arm in ARMS}
+        needle.update(now, T_tool, jaws)
+        view = View(now, T_tool, jaws, needle.holder, needle.tip_world(), needle.grasp_world(),
+                    needle.inserted, needle.emerged, needle.extracted)
+        if operator.surgeme == Surgeme.PUSH:
+            self.perp.append(perpendicularity_deg(self.world.T_task_world[:3, :3] @ T_tool[1][:3, :3]))
+        if tick % ROW_EVERY == 0:
+            record = self.assist.record() if self.assist is not None else {}
+            guess = self.recogniser.current(now) if self.recogniser is not None else None
+            self.times.append(now)
+            self.truth.append(int(operator.surgeme))
+            self.predicted.append(-1 if guess is None else int(guess))
+            self.lambdas.append(float(record.get("lambda", 0.0)))
+            self.rows.append(_row(self._hands, {a: self.T_psm_world[a] @ T_tool[a] for a in ARMS}, self.motion, now,
+                                  jaws))
+        return view
+
+    def record(self, now: float, tick: int, recorder: Recorder, channels: RunChannels) -> None:
+        """On the ticks that also sampled the ground truth (`after_tick`), as the needle moves with it."""
+        if tick % STATE_EVERY:
+            return
+        needle, operator = self.needle, self.operator
+        record_arms(recorder, self.rig, now)
+        recorder.message("/needle", now, {"holder": needle.holder, "tip": needle.tip_world(),
+                                          "emerged": needle.emerged, "extracted": needle.extracted})
+        recorder.message("/operator/surgeme", now, {"surgeme": int(operator.surgeme), "throw": operator.throw})
+        recorder.message("/surgeme", now, _surgeme(now, operator, self.recogniser))
+        record_ciac(recorder, now, self.assist)
+        channels.tick(now)
+        channels.needle(now, needle.body_task())
+
+    def result(self, episode: Episode) -> SutureResult:
+        operator, end = self.operator, episode.sim_time_s
+        completed_throws = operator.throw if operator.done else operator.throw - 1
+        timeline = {"time": np.array(self.times), "truth": np.array(self.truth, dtype=int),
+                    "predicted": np.array(self.predicted, dtype=int), "lambda": np.array(self.lambdas)}
+        lambda_keys = ("mean", "std", "min", "max")
+        return SutureResult(
+            scenario=self.scenario.name, controller=self.controller, skill=self.skill_name, seed=self.seed,
+            completed=operator.done, throws_completed=completed_throws, total_time_s=end if operator.done else None,
+            throw_times_s=throw_times(operator.transitions, end, completed_throws),
+            surgeme_times_s=surgeme_times(operator.transitions, end),
+            push_perpendicularity_deg=stats(self.perp),
+            online_accuracy=(online_accuracy(timeline["truth"], timeline["predicted"])
+                             if self.recogniser is not None else None),
+            lambda_stats=stats(self.lambdas, lambda_keys) if self.assist is not None else stats([], lambda_keys),
+            sim_time_s=end, wall_time_s=episode.wall_time_s,
+            surgeme_source="ground_truth" if self.recogniser is None else f"model:{self.model}",
+            timeline=timeline, kinematics_20hz=np.array(self.rows).reshape(-1, KINEMATIC_COLUMNS),
+            labels_20hz=timeline["truth"].copy(),
+            needle_events=[{"time": e.time, "kind": e.kind, **e.detail} for e in self.needle.events],
+            controller_events=episode.events, command_digest=episode.command_digest, recording=episode.recording,
+        )
+
+
+def run_suture(scenario: ScenarioBase, seed: int, controller: str = "traditional",
+               skill: str | SutureSkill = "expert", out_dir: Path | None = None, model: Path | None = None,
+               throws: int | None = None, hooks: Sequence[TickHook] = (), record_images: float = 10.0,
+               live: Mirror | None = None) -> SutureResult:
     """Run the suture to completion or to the scenario's time limit; see the module docstring.
 
     `skill` names a preset level (or is a `SutureSkill`, reported as "custom"); `model` is a
     recogniser file (C-IAC then follows the online classifier, and its accuracy is measured
-    for either controller); `throws` runs only the first N throws; with `out_dir` an MCAP
-    recording `run.mcap` is written there, its `/events` as they happen (the report itself:
-    `harness.suture.report`); `hooks` act around every tick, as in `harness.runner.run_scenario`
-    (fault injection); `record_images` and `live` as there."""
-    task = scenario.task
-    if not isinstance(task, SutureTask):
-        raise ValueError(f"scenario {scenario.name!r} is not a suture (task.kind {task.kind!r})")
-    if controller not in ("traditional", "ciac"):
-        raise ValueError(f"unknown controller {controller!r}: traditional or ciac")
-    n_throws = task.throws_to_run(throws)
-    level = skill if isinstance(skill, SutureSkill) else skill_level(skill)
-    skill_name = "custom" if isinstance(skill, SutureSkill) else skill
-    world = SutureWorld(task, scenario.scene)
-    scene = scenario.scene
-    joints = _start_joints(world, scene, task)
-    rig = build_rig(scenario, seed, joints)
-    recorder = Recorder(out_dir / RECORDING, live=live) if out_dir is not None else None
-    log = EventLog(rig, recorder) if recorder is not None else None
-    wall_start = time.perf_counter()
-    try:
-        channels = (RunChannels(recorder, scene, rig, scenario.endoscope.camera, record_images)
-                    if recorder is not None else None)
-        R_world_hand = scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
-        operator = SutureOperator(level, world, R_world_hand, scene.T_world_camera[:3, :3], scenario.controller.scale,
-                                  n_throws, seed, aligned_hands(rig, joints), assisted=controller == "ciac")
-        recogniser = load_recogniser(model) if model is not None else None
-        rig.controller.recogniser = recogniser
-        source = recogniser if recogniser is not None else GroundTruthSurgemes(operator)
-        assist = None
-        if controller == "ciac":
-            assist = rig.controller.assistance[1] = suture_ciac(scenario, world, rig, source)
-        needle = Needle(world.needle, world.T_task_world, world.throws[0].entry, task.grasp_distance)
-        needle.T_world_needle = rig.T_world_tip(needle.holder)  # in the CHENA for the frames before its first update
-        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=[NeedleView(needle)], channels=channels)
-                  if scenario.endoscope.enabled else None)
-        display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
-        T_psm_world = {arm: np.linalg.inv(scene.T_world_psm(arm)) for arm in ARMS}
-        motion = {arm: ToolMotion() for arm in ARMS}
-        perp: list[float] = []
-        times, truth, predicted, lambdas, rows = [], [], [], [], []
-        record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
-        view: View | None = None
-        throw_seen = 1
-        ticks = 0
-        if log is not None:
-            log.mark(rig.clock.now(), "run_start", f"{scenario.name}, {controller}, {skill_name} operator, seed {seed}")
-            channels.start(rig.clock.now())
-        while not operator.done and rig.clock.now() < scenario.time_limit:
-            now = rig.clock.advance(scenario.period)
-            ticks += 1
-            for seen in display.pop_due(now):
-                view = seen
-            if operator.throw != throw_seen:
-                throw_seen = operator.throw
-                needle.new_throw(world.throws[throw_seen - 1].entry)
-            hands = operator.update(now, view)
-            if camera is not None:
-                camera.step(now)
-            for hook in hooks:
-                hook.before_tick(now, rig, hands)
-            rig.tick(now, scenario.period, hands)
-            for hook in hooks:
-                hook.after_tick(now, rig)
-            if recorder is not None:
-                for arm, link in rig.controller.links.items():
-                    if link.command is not None:
-                        recorder.command(arm, link.command.q, link.command.jaw)
-                log.after_tick()
-            if ticks % STATE_EVERY:
-                continue
-            T_tool = {arm: rig.T_world_tip(arm) for arm in ARMS}
-            jaws = {arm: float(rig.emulated_psms[arm].true_joint_positions()[6]) for arm in ARMS}
-            needle.update(now, T_tool, jaws)
-            display.push(now, View(now, T_tool, jaws, needle.holder, needle.tip_world(), needle.grasp_world(),
-                                   needle.inserted, needle.emerged, needle.extracted))
-            if operator.surgeme == Surgeme.PUSH:
-                perp.append(perpendicularity_deg(world.T_task_world[:3, :3] @ T_tool[1][:3, :3]))
-            if ticks % ROW_EVERY == 0:
-                record = assist.record() if assist is not None else {}
-                guess = recogniser.current(now) if recogniser is not None else None
-                times.append(now)
-                truth.append(int(operator.surgeme))
-                predicted.append(-1 if guess is None else int(guess))
-                lambdas.append(float(record.get("lambda", 0.0)))
-                rows.append(_row(hands, {a: T_psm_world[a] @ T_tool[a] for a in ARMS}, motion, now, jaws))
-            if recorder is not None and ticks % record_every == 0:
-                _record(recorder, rig, now, T_tool, needle, operator, assist, recogniser)
-                channels.tick(now)
-                channels.needle(now, needle.body_task())
-        end = rig.clock.now()
-        events = run_events(rig)
-        if log is not None:
-            log.mark(end, "run_end", "operator finished" if operator.done else "time limit")
-    finally:
-        if recorder is not None:
-            recorder.close()
-        rig.close()
-    wall = time.perf_counter() - wall_start
-    completed_throws = operator.throw if operator.done else operator.throw - 1
-    timeline = {"time": np.array(times), "truth": np.array(truth, dtype=int),
-                "predicted": np.array(predicted, dtype=int), "lambda": np.array(lambdas)}
-    return SutureResult(
-        scenario=scenario.name, controller=controller, skill=skill_name, seed=seed, completed=operator.done,
-        throws_completed=completed_throws, total_time_s=end if operator.done else None,
-        throw_times_s=throw_times(operator.transitions, end, completed_throws),
-        surgeme_times_s=surgeme_times(operator.transitions, end),
-        push_perpendicularity_deg=stats(perp),
-        online_accuracy=online_accuracy(timeline["truth"], timeline["predicted"]) if recogniser is not None else None,
-        lambda_stats=stats(lambdas, ("mean", "std", "min", "max")) if assist is not None else stats([], ("mean", "std", "min", "max")),
-        sim_time_s=end, wall_time_s=wall, surgeme_source="ground_truth" if recogniser is None else f"model:{model}",
-        timeline=timeline, kinematics_20hz=np.array(rows).reshape(-1, KINEMATIC_COLUMNS),
-        labels_20hz=timeline["truth"].copy(),
-        needle_events=[{"time": e.time, "kind": e.kind, **e.detail} for e in needle.events],
-        controller_events=events,
-        command_digest=recorder.command_digest if recorder is not None else "",
-        recording=str(out_dir / RECORDING) if out_dir is not None else None,
-    )
-
-
-def _record(recorder: Recorder, rig: Rig, now: float, T_tool: dict, needle: Needle, operator: SutureOperator,
-            assist, recogniser) -> None:
-    record_arms(recorder, rig, now)
-    recorder.message("/needle", now, {"holder": needle.holder, "tip": needle.tip_world(), "emerged": needle.emerged,
-                                      "extracted": needle.extracted})
-    recorder.message("/operator/surgeme", now, {"surgeme": int(operator.surgeme), "throw": operator.throw})
-    recorder.message("/surgeme", now, _surgeme(now, operator, recogniser))
-    record_ciac(recorder, now, assist)
+    for either controller); `throws` runs only the first N throws; the rest as in
+    `harness.lockstep.episode.run_episode` (the report itself: `harness.suture.report`)."""
+    task = SutureRun(scenario, seed, controller, skill, model, throws)
+    return run_episode(scenario, task, seed, hooks=hooks, out_dir=out_dir, record_images=record_images, live=live)
 
 
 def _surgeme(now: float, operator: SutureOperator, recogniser) -> dict:

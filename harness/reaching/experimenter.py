@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from controller.ciac_assist import CiacAssistance
 from controller.surgeme import Surgeme
-from harness.operators.reaching import ReachingOperator
+from harness.reaching.operator import ReachingOperator
 
 
 class ReachingExperimenter:

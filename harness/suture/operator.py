@@ -29,7 +29,7 @@ import numpy as np
 
 from controller.surgeme import Surgeme
 from harness.operators.min_jerk import fitts_duration
-from harness.operators.skill import SutureSkill
+from harness.suture.skill import SutureSkill
 from harness.suture.hand import Hand, rotation_between
 from harness.suture.perception import Display
 from harness.suture.needle import PIERCE_DEPTH

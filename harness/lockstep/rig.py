@@ -17,6 +17,7 @@ import numpy as np
 
 from controller import kinematics
 from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, TeleopSettings, build_controller
+from controller.alignment import aligned_master_rotation
 from controller.controller import Controller
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_bus import PsmClient
@@ -26,7 +27,7 @@ from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
-from harness.scenarios import Scenario
+from harness.lockstep.settings import ScenarioBase
 
 #: the arms, in the order of `controller.bench.PAIRS` (right hand: PSM1, left hand: PSM2)
 ARMS = tuple(PAIRS)
@@ -51,12 +52,22 @@ def aim_joints(p_base: np.ndarray) -> np.ndarray:
 def hand_state(position: np.ndarray, velocity: np.ndarray, gripper: float = 0.3, clutch: bool = False,
                rotation: np.ndarray = _LEVEL) -> Sigma7State:
     """A sigma.7 state for a present hand at `position` (master frame), held at `rotation`
-    (level by default; `harness.runner.aligned_hands` gives the one aligned with the tool)."""
+    (level by default; `aligned_hands` gives the one aligned with the tool)."""
     buttons = Buttons.PRESENCE | (Buttons.CLUTCH if clutch else Buttons(0))
     return Sigma7State(
         position=position, rotation=rotation, linear_velocity=velocity, angular_velocity=_STILL,
         gripper_angle=gripper, gripper_velocity=0.0, buttons=buttons,
     )
+
+
+def aligned_hands(rig: Rig, joints: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """Per arm, the hand orientation aligned with the tool at `joints` (what the operator holds).
+
+    The supervisor engages teleoperation only with the master within 5 degrees of the
+    tool (controller.alignment); the simulated operator aligns its hand before it starts,
+    as a dVRK user does, and then holds that orientation."""
+    return {arm: aligned_master_rotation(rig.controller.links[arm].mapping.R_psm_master,
+                                         kinematics.forward(joints[arm])) for arm in ARMS}
 
 
 @dataclass
@@ -125,7 +136,7 @@ class Rig:
 
 
 def build_rig(
-    scenario: Scenario, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep"
+    scenario: ScenarioBase, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep"
 ) -> Rig:
     """Start every emulator, then build the controller from a bench file that points at them.
 

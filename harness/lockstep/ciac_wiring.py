@@ -16,14 +16,14 @@ from controller.ciac import CiacBlender, CiacConfig
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence, LinearRampConfidence
 from controller.surgeme import SurgemeSource
-from harness.rig import Rig
-from harness.scenarios import Scenario
+from harness.lockstep.rig import Rig
+from harness.lockstep.settings import ScenarioBase
 
 #: a camera frame older than this turns autonomy off (CiacConfig.frame_timeout), s
 FRAME_TIMEOUT = 0.1
 
 
-def psm1_ciac(scenario: Scenario, rig: Rig, surgemes: SurgemeSource, entry_points: Sequence[Sequence[float]],
+def psm1_ciac(scenario: ScenarioBase, rig: Rig, surgemes: SurgemeSource, entry_points: Sequence[Sequence[float]],
               positioning_height: float, handoff_height: float) -> CiacAssistance:
     """The `Assistance` of PSM1 for this scenario, plugged into `rig`'s teleoperation mapping."""
     settings = scenario.ciac

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.operators.reaching import Goal, GoalProgress
+from harness.reaching.operator import Goal, GoalProgress
 
 
 @dataclass

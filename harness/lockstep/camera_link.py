@@ -23,8 +23,8 @@ from harness.recording import Recorder
 
 if TYPE_CHECKING:
     from harness.foxglove_channels import RunChannels
-    from harness.rig import Rig
-    from harness.scenarios import Scenario
+    from harness.lockstep.rig import Rig
+    from harness.lockstep.settings import ScenarioBase
 
 
 class DelayedFrames:
@@ -48,7 +48,7 @@ class DelayedFrames:
 class LockstepCamera:
     """The endoscope in a lock-step run: renders when a frame is due, delivers it late."""
 
-    def __init__(self, scenario: Scenario, rig: Rig, seed: int, recorder: Recorder | None = None,
+    def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None) -> None:
         settings = scenario.endoscope
         model = CameraModel()
