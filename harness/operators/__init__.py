@@ -1,1 +1,2 @@
-"""Simulated operators: what a human hand does to a sigma.7, seen through the display."""
+"""What every task's simulated operator shares: minimum-jerk submovements and Fitts' law
+(`min_jerk`), the hand's skill and its tremor (`skill`). Each task owns its own operator."""
