@@ -2,22 +2,25 @@
 
 Each entry runs its task's episode with the keywords every task takes (`controller`,
 `hooks`, `out_dir`, `record_images`, `live`) and its own (the suture's `skill`, `model`,
-`throws`), and writes and tabulates its result.
+`throws`). Its report writer and result table are named `module:function` and imported
+on use, so a fault run never loads the plotting libraries.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import import_module
 from pathlib import Path
 from typing import Any
 
 from harness.exit_status import BadInput
-from harness.reaching.report import result_table as reaching_table
-from harness.reaching.report import write_report as write_reaching_report
 from harness.reaching.runner import run_scenario
-from harness.suture.report import result_table as suture_table
-from harness.suture.report import write_suture_run_report
 from harness.suture.runner import run_suture
+
+
+def _load(target: str) -> Callable[..., Any]:
+    module, name = target.split(":")
+    return getattr(import_module(module), name)
 
 
 @dataclass(frozen=True)
@@ -25,15 +28,22 @@ class TaskKind:
     """What a caller needs of one task: its episode, its report folder, its result table."""
 
     run: Callable[..., Any]  # (scenario, seed, *, controller, hooks, out_dir, record_images, live, **options)
-    write_report: Callable[[Any, Path], Path]
-    result_table: Callable[[Any], str]
+    report: str  # module:function writing the report folder, (result, folder) -> folder
+    table: str  # module:function giving the result table as Markdown, (result) -> str
     options: frozenset[str] = frozenset()  # the task's own keywords of `run`
+
+    def write_report(self, result: Any, out_dir: Path) -> Path:
+        return _load(self.report)(result, out_dir)
+
+    def result_table(self, result: Any) -> str:
+        return _load(self.table)(result)
 
 
 TASK_KINDS: dict[str, TaskKind] = {
-    "target_reaching": TaskKind(run_scenario, write_reaching_report, reaching_table),
-    "four_throw_suture": TaskKind(run_suture, write_suture_run_report, suture_table,
-                                  frozenset({"skill", "model", "throws"})),
+    "target_reaching": TaskKind(run_scenario, "harness.reaching.report:write_report",
+                                "harness.reaching.report:result_table"),
+    "four_throw_suture": TaskKind(run_suture, "harness.suture.report:write_suture_run_report",
+                                  "harness.suture.report:result_table", frozenset({"skill", "model", "throws"})),
 }
 
 

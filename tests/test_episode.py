@@ -85,3 +85,11 @@ def test_the_loop_ticks_until_done_shows_the_display_late_and_calls_the_hooks(sc
 def test_every_task_kind_of_the_scenario_schema_has_a_plug_in():
     kinds = {member.model_fields["kind"].default for member in Scenario.model_fields["task"].annotation.__args__}
     assert kinds == set(TASK_KINDS) == {"target_reaching", "four_throw_suture"}
+
+
+def test_every_plug_in_names_a_report_writer_and_a_table_that_exist():
+    for kind in TASK_KINDS.values():
+        assert callable(kind.run)
+        for target in (kind.report, kind.table):
+            module, name = target.split(":")
+            assert callable(getattr(__import__(module, fromlist=[name]), name)), target
