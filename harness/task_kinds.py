@@ -1,9 +1,10 @@
 """The task plug-ins by a scenario's `task.kind`: how a command or a fault run picks its task.
 
-Each entry runs its task's episode with the keywords every task takes (`controller`,
+Each entry names, as `module:function` imported on use (python-can's interface table is
+the model), its task's run, which takes the keywords every task takes (`controller`,
 `hooks`, `out_dir`, `record_images`, `live`) and its own (the suture's `skill`, `model`,
-`throws`). Its report writer and result table are named `module:function` and imported
-on use, so a fault run never loads the plotting libraries.
+`throws`), its report writer and its result table; so a fault run never loads the
+plotting libraries, and a target-reaching run never the suture.
 """
 from __future__ import annotations
 
@@ -14,8 +15,6 @@ from pathlib import Path
 from typing import Any
 
 from harness.exit_status import BadInput
-from harness.reaching.runner import run_scenario
-from harness.suture.runner import run_suture
 
 
 def _load(target: str) -> Callable[..., Any]:
@@ -25,12 +24,15 @@ def _load(target: str) -> Callable[..., Any]:
 
 @dataclass(frozen=True)
 class TaskKind:
-    """What a caller needs of one task: its episode, its report folder, its result table."""
+    """What a caller needs of one task: its run, its report folder, its result table."""
 
-    run: Callable[..., Any]  # (scenario, seed, *, controller, hooks, out_dir, record_images, live, **options)
+    runner: str  # module:function, (scenario, seed, *, controller, hooks, out_dir, record_images, live, **options)
     report: str  # module:function writing the report folder, (result, folder) -> folder
     table: str  # module:function giving the result table as Markdown, (result) -> str
     options: frozenset[str] = frozenset()  # the task's own keywords of `run`
+
+    def run(self, scenario: Any, seed: int, **keywords: Any) -> Any:
+        return _load(self.runner)(scenario, seed, **keywords)
 
     def write_report(self, result: Any, out_dir: Path) -> Path:
         return _load(self.report)(result, out_dir)
@@ -40,9 +42,9 @@ class TaskKind:
 
 
 TASK_KINDS: dict[str, TaskKind] = {
-    "target_reaching": TaskKind(run_scenario, "harness.reaching.report:write_report",
+    "target_reaching": TaskKind("harness.reaching.runner:run_scenario", "harness.reaching.report:write_report",
                                 "harness.reaching.report:result_table"),
-    "four_throw_suture": TaskKind(run_suture, "harness.suture.report:write_suture_run_report",
+    "four_throw_suture": TaskKind("harness.suture.runner:run_suture", "harness.suture.report:write_suture_run_report",
                                   "harness.suture.report:result_table", frozenset({"skill", "model", "throws"})),
 }
 

@@ -87,9 +87,8 @@ def test_every_task_kind_of_the_scenario_schema_has_a_plug_in():
     assert kinds == set(TASK_KINDS) == {"target_reaching", "four_throw_suture"}
 
 
-def test_every_plug_in_names_a_report_writer_and_a_table_that_exist():
+def test_every_plug_in_names_a_run_a_report_writer_and_a_table_that_exist():
     for kind in TASK_KINDS.values():
-        assert callable(kind.run)
-        for target in (kind.report, kind.table):
+        for target in (kind.runner, kind.report, kind.table):
             module, name = target.split(":")
             assert callable(getattr(__import__(module, fromlist=[name]), name)), target
