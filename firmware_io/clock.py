@@ -2,7 +2,7 @@
 
 As in ros2_control, code that needs time is handed a `Clock` (or `now` directly).
 `MonotonicClock` serves dry runs and the lab; `SimulatedClock` is advanced by the
-harness runner, so a scenario is lock-step and reproducible.
+lock-step harness (harness.lockstep), so a scenario is lock-step and reproducible.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class MonotonicClock:
 
 
 class SimulatedClock:
-    """Simulated time, advanced only by whoever owns the loop (the harness runner).
+    """Simulated time, advanced only by whoever owns the loop (the lock-step episode loop).
 
     Time is kept as an integer count of nanoseconds so that 1 kHz steps accumulate
     without floating-point drift and two runs of a scenario agree bit for bit.

@@ -19,7 +19,7 @@ from firmware_io.sigma7 import HapticDevice, Sigma7Client, integrity_rejects
 from firmware_io.sigma7_frames import Buttons
 from harness.emulators.sigma7 import settle
 from harness.fuzzing.controller_bed import ControllerBed
-from harness.rig import aim_joints
+from harness.lockstep.rig import aim_joints
 from tests.test_controller_faults_support import FakeMaster, FakePsm
 
 ARM = 1

@@ -1,5 +1,5 @@
 """`build_system`: the controller a whole bench describes, and its C-IAC equal, field by field,
-to the one the lock-step harness wires today (harness.ciac_wiring.psm1_ciac)."""
+to the one the lock-step harness wires today (harness.lockstep.ciac_wiring.psm1_ciac)."""
 from __future__ import annotations
 
 import itertools
@@ -20,10 +20,10 @@ from controller.system import build_system
 from controller.workers import WALL_CLOCK
 from firmware_io.clock import SimulatedClock
 from firmware_io.endoscope import Frame, NewestFrame
-from harness.ciac_wiring import psm1_ciac
+from harness.lockstep.ciac_wiring import psm1_ciac
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server
-from harness.runner import _entry_points_task
+from harness.reaching.runner import _entry_points_task
 from harness.scenarios import Scenario, load_scenario
 from tests.test_bench_sections import MODEL, system_bench
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controller.workers import INLINE, LOCKSTEP, Processing, Worker
-from harness.runner import run_scenario
+from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
 from harness.suture.runner import run_suture
 from tests.test_bench_sections import MODEL
@@ -157,7 +157,7 @@ def test_at_wall_clock_a_window_that_comes_while_the_forward_pass_runs_is_a_miss
     from controller.recognition.model import load_model
     from controller.recognition.online import OnlineSurgemeClassifier
     from controller.recognition_worker import RecognitionWorker
-    from harness.rig import hand_state
+    from harness.lockstep.rig import hand_state
 
     recogniser = OnlineSurgemeClassifier(load_model(MODEL))
     forward, started, release = recogniser.classify, threading.Event(), threading.Event()
