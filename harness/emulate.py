@@ -38,6 +38,7 @@ from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import Buttons, Sigma7State
 from foxglove.messages import FrameTransforms
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
+from harness.emulators.latency import LinkImpairment
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.sigma7 import RealtimeSigma7Service
 from harness.emulators.socketcand_server import SocketcandServer
@@ -49,6 +50,8 @@ from harness.rig import aim_joints, hand_state
 from harness.scene import Scene
 
 PERIOD = 0.001
+#: the endoscope's MJPEG port beside the ports of the bundled bench (it names no camera)
+CAMERA_PORT = 47310
 #: where each tool tip waits (world frame, m): over the phantom, in view, clear of the other
 PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
 STATUS_EVERY = 5.0
@@ -149,7 +152,9 @@ def still_hand(seed: int, rotation: np.ndarray = np.eye(3)) -> Callable[[float],
     return lambda now: state
 
 
-HANDS: dict[str, Callable[[int, np.ndarray], Callable[[float], Sigma7State]]] = {"wander": WanderingHand, "still": still_hand}
+#: what a master streams: its state at a time of the service's clock
+HandStream = Callable[[float], Sigma7State]
+HANDS: dict[str, Callable[[int, np.ndarray], HandStream]] = {"wander": WanderingHand, "still": still_hand}
 
 
 @dataclass(frozen=True)
@@ -159,6 +164,7 @@ class EmulatePorts:
     right: int = 0
     left: int = 0
     socketcand: int = 0
+    camera: int = 0  # the endoscope's MJPEG stream (served with a scenario only)
 
     @classmethod
     def of(cls, bench: BenchConfig) -> EmulatePorts:
@@ -166,7 +172,7 @@ class EmulatePorts:
         buses = {bench.psms[name].bus.kwargs()["port"] for _, name in PAIRS.values()}
         if len(buses) != 1:
             raise ValueError(f"emulate serves both PSM buses from one socketcand port, the bench names {buses}")
-        return cls(bench.masters["right"].port, bench.masters["left"].port, int(buses.pop()))
+        return cls(bench.masters["right"].port, bench.masters["left"].port, int(buses.pop()), CAMERA_PORT)
 
 
 def R_camera_psm(scene: Scene, arm: int) -> np.ndarray:
@@ -174,15 +180,33 @@ def R_camera_psm(scene: Scene, arm: int) -> np.ndarray:
     return (np.linalg.inv(scene.T_world_camera) @ scene.T_world_psm(arm))[:3, :3]
 
 
+def parked_joints(scene: Scene) -> dict[int, np.ndarray]:
+    """Per arm, the joints that put its tool tip at `PARKED_TIPS` with the wrist straight."""
+    return {arm: aim_joints((np.linalg.inv(scene.T_world_psm(arm)) @ np.append(PARKED_TIPS[arm], 1.0))[:3])
+            for arm in PAIRS}
+
+
+def aligned_rotations(scene: Scene, joints: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """Per arm, the master rotation aligned with its tool at `joints`, through the mapping
+    the controller uses (teleoperation engages only with the two aligned)."""
+    return {arm: aligned_master_rotation(TeleopMapping(R_camera_psm(scene, arm).T).R_psm_master,
+                                         kinematics.forward(joints[arm])) for arm in PAIRS}
+
+
 class EmulatedDvrk:
     """Both PSMs behind a socketcand server and both masters streaming, all on loopback."""
 
     def __init__(self, ports: EmulatePorts = EmulatePorts(), hand: str = "wander", seed: int = 1,
                  scene: Scene | None = None, clock: Clock | None = None,
-                 note: Callable[[str], None] = lambda text: None, live: LiveView | None = None) -> None:
-        if hand not in HANDS and hand != FOXGLOVE_HAND:
+                 note: Callable[[str], None] = lambda text: None, live: LiveView | None = None,
+                 joints: dict[int, np.ndarray] | None = None, hands: dict[str, HandStream] | None = None,
+                 master_link: LinkImpairment | None = None) -> None:
+        """`joints` (arm -> 6 joints) overrides the parked start pose; `hands` (side -> what
+        that master streams) overrides `hand`; `master_link` is the sigma.7 links'
+        impairment (default: the paper's 50 ms)."""
+        if hands is None and hand not in HANDS and hand != FOXGLOVE_HAND:
             raise ValueError(f"unknown hand {hand!r}; known: {', '.join([*HANDS, FOXGLOVE_HAND])}")
-        if hand == FOXGLOVE_HAND and live is None:
+        if hands is None and hand == FOXGLOVE_HAND and live is None:
             raise ValueError("the foxglove hand follows a live view's clients: it needs a live view")
         self.live = live
         self._next_live = 0.0
@@ -192,26 +216,26 @@ class EmulatedDvrk:
         self.world = PsmWorld(self.scene)
         self.psms: dict[int, EmulatedPsm] = {}
         self._device_buses: list[can.BusABC] = []
-        channels, rotations = {}, {}
+        joints = joints or parked_joints(self.scene)
+        channels = {}
         run = next(_run_ids)
         for arm, (_, name) in PAIRS.items():
             virtual = f"ciac-emulate{run}-{name}"
             bus = can.Bus(interface="virtual", channel=virtual, fd=True)
             self._device_buses.append(bus)
             psm = EmulatedPsm(self.world, arm, bus, cable_stretch=CableStretch(CableStretchConfig(seed=seed * 10 + arm)))
-            tip_base = np.linalg.inv(self.scene.T_world_psm(arm)) @ np.append(PARKED_TIPS[arm], 1.0)
-            joints = aim_joints(tip_base[:3])
-            psm.reset_joints(joints, jaw=0.3)
+            psm.reset_joints(joints[arm], jaw=0.3)
             self.psms[arm] = psm
-            R_psm_master = TeleopMapping(R_camera_psm(self.scene, arm).T).R_psm_master  # as the controller maps
-            rotations[arm] = aligned_master_rotation(R_psm_master, kinematics.forward(joints))
             channels[name] = functools.partial(can.Bus, interface="virtual", channel=virtual, fd=True)
         self.socketcand = SocketcandServer(channels, port=ports.socketcand)
-        self.hands = {side: (FoxgloveHand(live, side, rotations[arm], self.clock.now) if hand == FOXGLOVE_HAND
-                             else HANDS[hand](seed * 10 + arm, rotations[arm])) for arm, (side, _) in PAIRS.items()}
+        if hands is None:
+            rotations = aligned_rotations(self.scene, joints)
+            hands = {side: (FoxgloveHand(live, side, rotations[arm], self.clock.now) if hand == FOXGLOVE_HAND
+                            else HANDS[hand](seed * 10 + arm, rotations[arm])) for arm, (side, _) in PAIRS.items()}
+        self.hands = hands
         self.masters = {
-            side: RealtimeSigma7Service(self.hands[side], clock=self.clock, port=getattr(ports, side),
-                                        seed=seed * 10 + arm)
+            side: RealtimeSigma7Service(self.hands[side], clock=self.clock, impairment=master_link,
+                                        port=getattr(ports, side), seed=seed * 10 + arm)
             for arm, (side, _) in PAIRS.items()
         }
         self._sessions = dict.fromkeys(channels, 0)

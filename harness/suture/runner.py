@@ -82,7 +82,7 @@ class SutureResult:
         return data
 
 
-def _start_joints(world: SutureWorld, scene, task: SutureTask) -> dict[int, np.ndarray]:
+def start_joints(world: SutureWorld, scene, task: SutureTask) -> dict[int, np.ndarray]:
     """PSM1 with the needle near the first throw, turned `start_rotvec_deg` off the insertion pose; PSM2 straight."""
     T = np.eye(4)
     T[:3, :3] = Rotation.from_rotvec(np.radians(task.start_rotvec_deg)).as_matrix() @ world.throws[0].R_insert
@@ -130,7 +130,7 @@ def run_suture(scenario: Scenario, seed: int, controller: str = "traditional", s
     skill_name = "custom" if isinstance(skill, SutureSkill) else skill
     world = SutureWorld(task, scenario.scene)
     scene = scenario.scene
-    joints = _start_joints(world, scene, task)
+    joints = start_joints(world, scene, task)
     rig = build_rig(scenario, seed, joints)
     recorder = Recorder(out_dir / RECORDING, live=live) if out_dir is not None else None
     log = EventLog(rig, recorder) if recorder is not None else None
