@@ -50,8 +50,6 @@ from harness.rig import aim_joints, hand_state
 from harness.scene import Scene
 
 PERIOD = 0.001
-#: the endoscope's MJPEG port beside the ports of the bundled bench (it names no camera)
-CAMERA_PORT = 47310
 #: where each tool tip waits (world frame, m): over the phantom, in view, clear of the other
 PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
 STATUS_EVERY = 5.0
@@ -172,7 +170,7 @@ class EmulatePorts:
         buses = {bench.psms[name].bus.kwargs()["port"] for _, name in PAIRS.values()}
         if len(buses) != 1:
             raise ValueError(f"emulate serves both PSM buses from one socketcand port, the bench names {buses}")
-        return cls(bench.masters["right"].port, bench.masters["left"].port, int(buses.pop()), CAMERA_PORT)
+        return cls(bench.masters["right"].port, bench.masters["left"].port, int(buses.pop()))
 
 
 def R_camera_psm(scene: Scene, arm: int) -> np.ndarray:

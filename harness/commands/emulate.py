@@ -11,6 +11,7 @@ drive both masters from Foxglove's Teleop panel (docs/foxglove/). See docs/dry-r
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from controller.bench import dump_bench, load_bench
@@ -31,6 +32,8 @@ from harness.live import DEFAULT_PORT, LiveView, live_view
 BUNDLED = BENCH_DIR / "emulated.yaml"
 MAX_SEED = 2**31 - 1
 SKILLS = ("novice", "intermediate", "expert")
+#: the endoscope's MJPEG port beside those of the bundled bench (which names no camera)
+CAMERA_PORT = 47310
 #: the recogniser the paper's bench runs by default
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "suture-expert.srm"
 #: flags that only mean something with --scenario
@@ -79,6 +82,7 @@ def main(args: argparse.Namespace) -> int:
         raise BadInput("--hand foxglove: the hand follows a Foxglove client, give --live [PORT] too")
     ports = EmulatePorts() if args.free_ports else EmulatePorts.of(load_bench(BUNDLED))
     if args.scenario is not None:
+        ports = ports if args.free_ports else dataclasses.replace(ports, camera=CAMERA_PORT)
         with live_view(args.live, budget=None) as live:
             return _serve_suture(args, ports, live)
     args.hand = args.hand or "wander"
