@@ -60,11 +60,10 @@ def suture_bench_text(bench: BenchConfig, scenario: Scenario, world: SutureWorld
     }
     if ciac:
         settings = scenario.ciac.model_dump(mode="json", exclude=set(TASK_HEIGHTS))
-        beta = settings["confidence"] == "beta"
-        sections["ciac"] = settings | {
-            "reindex_on_handback": CiacConfig.model_fields["reindex_on_handback"].default,
-            "frame_timeout": CiacConfig.model_fields["frame_timeout"].default if beta else None,
-        }
+        settings["reindex_on_handback"] = CiacConfig.model_fields["reindex_on_handback"].default
+        if settings["confidence"] == "beta":  # a frame timeout only means something with the camera's confidence
+            settings["frame_timeout"] = CiacConfig.model_fields["frame_timeout"].default
+        sections["ciac"] = settings
     post = PostConfig()
     sections["recognition"] = {"model": str(model), "ema_window": post.ema_window, "threshold": post.threshold,
                                "rate_hz": float(model_rate_hz)}

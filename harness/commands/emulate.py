@@ -6,7 +6,11 @@ file `harness/benches/emulated.yaml` names (or on free ports with `--free-ports`
 command prints the ports and the bench file to hand to `ciac-harness controller`, a
 status line every few seconds, and the pacing figures when it stops (Ctrl-C, SIGTERM
 or `--duration`). `--live` streams the arms to Foxglove; `--hand foxglove` has a person
-drive both masters from Foxglove's Teleop panel (docs/foxglove/). See docs/dry-run.md.
+drive both masters from Foxglove's Teleop panel (docs/foxglove/). `--scenario
+four-throw-suture` serves the paper's bench instead: the suture world, its simulated
+operator on both masters and the endoscope as MJPEG (`harness.emulate_suture`), a
+bench file with the camera, task, C-IAC and recognition sections and the operator's
+ground-truth surgeme timeline; it ends when the operator has finished. See docs/dry-run.md.
 """
 from __future__ import annotations
 
