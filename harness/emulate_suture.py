@@ -32,6 +32,7 @@ import numpy as np
 
 from controller.bench import PAIRS, BenchConfig, TeleopSettings
 from controller.teleop import R_CAMERA_MASTER
+from firmware_io.clock import Clock
 from firmware_io.sigma7 import Sigma7State
 from harness.atomic import write_atomic
 from harness.emulate import EmulatedDvrk, EmulatePorts, aligned_rotations
@@ -58,7 +59,8 @@ class WallClockSuture:
 
     def __init__(self, scenario: Scenario, skill: str, seed: int = 1, ports: EmulatePorts = EmulatePorts(),
                  assisted: bool = True, note: Callable[[str], None] = lambda text: None,
-                 live: LiveView | None = None) -> None:
+                 live: LiveView | None = None, clock: Clock | None = None) -> None:
+        """`clock` is the services' (monotonic by default); `assisted` is an operator trained on C-IAC."""
         task, scene = scenario.task, scenario.scene
         self.scenario, self.skill, self.seed, self.note = scenario, skill, seed, note
         self.world = SutureWorld(task, scene)
@@ -69,8 +71,8 @@ class WallClockSuture:
                                        aligned_rotations(scene, joints), assisted=assisted)
         self._states: dict[int, Sigma7State] = self.operator.update(0.0, None)
         hands = {side: functools.partial(self._state, arm) for arm, (side, _) in PAIRS.items()}
-        self.dvrk = EmulatedDvrk(ports, seed=seed, scene=scene, note=note, live=live, joints=joints, hands=hands,
-                                 master_link=scenario.links.sigma7)
+        self.dvrk = EmulatedDvrk(ports, seed=seed, scene=scene, clock=clock, note=note, live=live, joints=joints,
+                                 hands=hands, master_link=scenario.links.sigma7)
         self.clock = self.dvrk.clock
         self.needle = Needle(self.world.needle, self.world.T_task_world, self.world.throws[0].entry,
                              task.grasp_distance)

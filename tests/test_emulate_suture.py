@@ -22,9 +22,11 @@ import pytest
 import yaml
 
 from controller.bench import BenchConfig, build_controller
-from firmware_io.clock import MonotonicClock
+from controller.surgeme import Surgeme
+from firmware_io.clock import MonotonicClock, SimulatedClock
 from harness import cli
 from harness.emulate import PERIOD, Pacer
+from harness.emulate_suture import WallClockSuture
 from harness.scenarios import load_scenario
 from harness.suture.world import PRESS, SutureWorld
 
@@ -148,6 +150,47 @@ def test_the_timeline_starts_with_positioning_once_a_controller_enables_both_arm
     assert isinstance(timeline["started_monotonic"], float) and timeline["skill"] == "novice"
     assert timeline["transitions"][0] == {"time": 0.0, "surgeme": "Positioning", "surgeme_id": 0, "throw": 1}
     assert timeline["finished"] is False and timeline["end"] is None
+
+
+def test_the_operator_sutures_from_what_it_sees_through_a_controller_on_the_services():
+    """The services stepped on a simulated clock, with the production controller on the same
+    clock and thread (its masters' and buses' links as in a dry run): once both arms are
+    enabled the expert positions the needle, pushes it in at the first entry mark."""
+    scenario = load_scenario("four-throw-suture")
+    clock = SimulatedClock()
+    suture = WallClockSuture(scenario, "expert", seed=1, clock=clock)
+    try:
+        bench = suture.start()
+        built = threading.Event()
+
+        def handshake() -> None:  # the socketcand server answers only when pumped
+            while not built.is_set():
+                suture.dvrk.socketcand.pump(clock.now())
+                built.wait(0.001)
+
+        pump = threading.Thread(target=handshake, daemon=True)
+        pump.start()
+        with ExitStack() as resources:
+            try:
+                controller = build_controller(bench, clock, resources)
+            finally:
+                built.set()
+                pump.join()
+            needle = suture.needle
+            while clock.now() < 12.0 and not any(e.kind == "inserted" for e in needle.events):
+                now = clock.advance(PERIOD)
+                suture.step(now)
+                controller.update(now, PERIOD)
+            states = {arm: link.supervisor.state.name for arm, link in controller.links.items()}
+    finally:
+        suture.close()
+    assert suture.started and states == {1: "ENABLED", 2: "ENABLED"}
+    transitions = suture.operator.transitions
+    assert [(throw, surgeme) for _, throw, surgeme in transitions[:2]] == [(1, Surgeme.POSITIONING), (1, Surgeme.PUSH)]
+    inserted = next(e for e in suture.needle.events if e.kind == "inserted")
+    entry = suture.world.throws[0].entry
+    assert np.hypot(*(np.array(inserted.detail["point"][:2]) - entry[:2])) <= suture.needle.entry_radius
+    assert suture.camera.published > 0
 
 
 @pytest.mark.parametrize("flags, named", [
