@@ -13,7 +13,9 @@ controller leaves an arm's bus the arm is power-cycled (BOOT, then DISABLED), so
 dry run starts from a clean arm; a real arm would stay in FAULT until acknowledged.
 With a live view (`harness.live`) the step also streams the arms' frames, joints and
 states at 20 Hz of wall time, and the "foxglove" hand lets a person drive both masters
-from Foxglove's Teleop panel (`harness.foxglove_hand`).
+from Foxglove's Teleop panel (`harness.foxglove_hand`). The start joints and the
+hands can be given instead (`harness.emulate_suture` serves the suture so: its start
+pose, its operator on both masters).
 """
 from __future__ import annotations
 
