@@ -83,7 +83,7 @@ class SutureResult:
         return data
 
 
-def _start_joints(world: SutureWorld, scene, task: SutureTask) -> dict[int, np.ndarray]:
+def start_joints(world: SutureWorld, scene, task: SutureTask) -> dict[int, np.ndarray]:
     """PSM1 with the needle near the first throw, turned `start_rotvec_deg` off the insertion pose; PSM2 straight."""
     T = np.eye(4)
     T[:3, :3] = Rotation.from_rotvec(np.radians(task.start_rotvec_deg)).as_matrix() @ world.throws[0].R_insert
@@ -126,7 +126,7 @@ class SutureRun:
         self.level = skill if isinstance(skill, SutureSkill) else skill_level(skill)
         self.skill_name = "custom" if isinstance(skill, SutureSkill) else skill
         self.world = SutureWorld(task, scenario.scene)
-        self.joints = _start_joints(self.world, scenario.scene, task)
+        self.joints = start_joints(self.world, scenario.scene, task)
         self.T_psm_world = {arm: np.linalg.inv(scenario.scene.T_world_psm(arm)) for arm in ARMS}
         self.motion = {arm: ToolMotion() for arm in ARMS}
         self.perp: list[float] = []
