@@ -37,6 +37,7 @@ from controller.teleop import TeleopMapping
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import Buttons, Sigma7State
 from foxglove.messages import FrameTransforms
+from harness.cli_defaults import FOXGLOVE_HAND
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.sigma7 import RealtimeSigma7Service
@@ -53,7 +54,6 @@ PERIOD = 0.001
 PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
 STATUS_EVERY = 5.0
 LIVE_PERIOD = 0.05  # s of wall time between live-view updates (20 Hz)
-FOXGLOVE_HAND = "foxglove"  # both masters follow a Foxglove client (harness.foxglove_hand)
 _run_ids = itertools.count()
 
 

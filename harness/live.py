@@ -29,11 +29,11 @@ import foxglove
 from foxglove.websocket import Capability, ChannelView, Client, ClientChannel, ServerListener
 
 from harness.channel_schemas import json_schema
+from harness.cli_defaults import DEFAULT_PORT
 from harness.exit_status import BadInput
 from harness.recording import FoxgloveMessage, protobuf_schema
 
 LATCHED = frozenset({"/scene", "/log", "/events"})  # sent whole, and again to a new subscriber
-DEFAULT_PORT = 8765
 
 
 class LiveView(ServerListener):

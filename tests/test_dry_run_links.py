@@ -20,8 +20,8 @@ from controller.controller import Controller
 from firmware_io.clock import MonotonicClock
 from firmware_io.sigma7 import Sigma7Client
 from harness.cli import main as cli_main
-from harness.commands.controller import LOST_AFTER, DryRun
-from harness.commands.emulate import BUNDLED as BUNDLED_BENCH
+from harness.cli_defaults import EMULATED_BENCH as BUNDLED_BENCH
+from harness.dry_run import LOST_AFTER, DryRun
 from harness.emulate import PERIOD, EmulatedDvrk, EmulatePorts, Pacer
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import RealtimeSigma7Service

@@ -12,7 +12,7 @@ import pytest
 from controller.bench import build_controller, load_bench
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import Buttons
-from harness.commands.controller import DryRun
+from harness.dry_run import DryRun
 from harness.emulate import EmulatedDvrk, EmulatePorts, Pacer, WanderingHand
 
 BUNDLED = Path(__file__).resolve().parent.parent / "harness" / "benches" / "emulated.yaml"

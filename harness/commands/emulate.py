@@ -12,22 +12,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from controller.bench import dump_bench, load_bench
-from harness.atomic import write_atomic
-from harness.commands.controller import BENCH_DIR, MAX_DURATION, check_seconds
-from harness.emulate import (
-    FOXGLOVE_HAND,
-    HANDS,
-    EmulatedDvrk,
-    EmulatePorts,
-    Pacer,
-    interrupt_on_sigterm,
-)
+from harness.cli_defaults import DEFAULT_PORT, EMULATED_BENCH, FOXGLOVE_HAND, MAX_DURATION
 from harness.exit_status import BadInput
-from harness.live import DEFAULT_PORT, LiveView, live_view
 
-BUNDLED = BENCH_DIR / "emulated.yaml"
+if TYPE_CHECKING:
+    from harness.emulate import EmulatePorts
+    from harness.live import LiveView
+
+#: the hands of harness.emulate.HANDS, named here so that the parser does not import pybullet
+HANDS = ("still", "wander")
 MAX_SEED = 2**31 - 1
 
 
@@ -37,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--ports-file", type=Path, default=None,
                         help="write the bench file (YAML) for the ports actually bound, once every service listens")
     parser.add_argument("--free-ports", action="store_true",
-                        help=f"bind free ports instead of those {BUNDLED.name} names")
+                        help=f"bind free ports instead of those {EMULATED_BENCH.name} names")
     parser.add_argument("--hand", choices=sorted([*HANDS, FOXGLOVE_HAND]), default="wander",
                         help="what both masters stream: a seeded minimum-jerk wander, a still hand, or a person's "
                              "hand from Foxglove's Teleop panel (needs --live; docs/foxglove/)")
@@ -48,17 +43,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from controller.bench import load_bench
+    from harness.dry_run import check_seconds
+    from harness.emulate import EmulatePorts
+    from harness.live import live_view
+
     check_seconds("--duration", args.duration, MAX_DURATION)
     if not 0 <= args.seed <= MAX_SEED:
         raise BadInput(f"--seed: expected an integer from 0 to {MAX_SEED}, got {args.seed}")
     if args.hand == FOXGLOVE_HAND and args.live is None:
         raise BadInput("--hand foxglove: the hand follows a Foxglove client, give --live [PORT] too")
-    ports = EmulatePorts() if args.free_ports else EmulatePorts.of(load_bench(BUNDLED))
+    ports = EmulatePorts() if args.free_ports else EmulatePorts.of(load_bench(EMULATED_BENCH))
     with live_view(args.live, budget=None) as live:
         return _serve(args, ports, live)
 
 
 def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None) -> int:
+    from controller.bench import dump_bench
+    from harness.atomic import write_atomic
+    from harness.emulate import EmulatedDvrk, Pacer, interrupt_on_sigterm
+
     dvrk = EmulatedDvrk(ports, hand=args.hand, seed=args.seed, note=lambda text: print(text, flush=True), live=live)
     try:
         bench = dvrk.start()
@@ -74,7 +78,7 @@ def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None)
     text = dump_bench(bench, "written by `ciac-harness emulate` for the ports it bound")
     if args.ports_file is not None:
         write_atomic(args.ports_file, text.encode())
-    bench_file = args.ports_file or (None if args.free_ports else BUNDLED)
+    bench_file = args.ports_file or (None if args.free_ports else EMULATED_BENCH)
     if bench_file is None:
         print(f"bench file (save it, or give --ports-file):\n{text}")
         bench_file = "FILE"

@@ -1,0 +1,20 @@
+"""Defaults and bounds that the command line's parsers show, kept apart from the modules
+that use them: building the parser (`harness.cli.build_parser`) then imports no heavy
+library (foxglove, pybullet, python-can), only this file and argparse.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+#: the Foxglove WebSocket port of `--live` given without a port (harness.live)
+DEFAULT_PORT = 8765
+#: the bench files bundled with the harness, which `--bench NAME` finds by name
+BENCH_DIR = Path(__file__).resolve().parent / "benches"
+#: the bench whose ports `ciac-harness emulate` binds by default
+EMULATED_BENCH = BENCH_DIR / "emulated.yaml"
+#: s within which every master must send its first frame in a dry run
+MASTER_DEADLINE = 2.0
+#: the longest --duration (a week) and --master-deadline accepted
+MAX_DURATION, MAX_MASTER_DEADLINE = 7 * 24 * 3600.0, 3600.0
+#: both masters follow a Foxglove client (harness.foxglove_hand)
+FOXGLOVE_HAND = "foxglove"

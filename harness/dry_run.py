@@ -1,0 +1,322 @@
+"""The dry run of `ciac-harness controller --bench FILE`: the production controller at 1 kHz on the monotonic clock.
+
+It builds the controller from a bench file exactly as the lab does (`controller.bench.
+build_controller`), runs `update(now, period)` every millisecond of a deadline loop
+(`harness.emulate.Pacer`, which counts overruns), prints the supervisors' transitions
+as they happen and a status line every second, and at the end the link statistics
+(frames accepted and rejected by reason, the oldest master state and PSM heartbeat
+seen), the controller's events and the `update()` median and p99. The arms are sent
+DISABLE on the way out, so they stop cleanly instead of by their watchdog.
+
+A dry run that can no longer reach its devices stops rather than sitting in FAULT:
+when a master has sent no frame within `--master-deadline` s of the start, or every
+link of an arm (its master and its PSM's heartbeat) has been silent for `LOST_AFTER`
+s, the report names the lost devices. python-can's log (a failed recv comes with its
+traceback) is printed as one line each on stderr.
+
+Exit status (harness.exit_status): 0 when no arm ended in FAULT, 1 when one did, 2 for
+a bad flag, an invalid bench file or a device that could not be opened, 3 when a device
+was lost (or a link raised out of `update()`). SIGTERM ends the run like Ctrl-C.
+`--live` streams what the controller sees to Foxglove (`harness.controller_view`).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import math
+import sys
+import threading
+from collections import Counter
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import ExitStack, suppress
+from pathlib import Path
+from time import perf_counter
+
+import can
+import numpy as np
+
+from controller.bench import PAIRS, BenchConfig, BenchError, DeviceOpenError, build_controller, load_bench
+from controller.controller import Controller
+from firmware_io.clock import Clock, MonotonicClock
+from firmware_io.psm_bus import PsmNotReady
+from harness.atomic import write_atomic
+from harness.controller_view import ControllerView
+from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE
+from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
+from harness.exit_status import BadInput, ExitStatus
+from harness.live import LiveView, live_view
+
+STATUS_EVERY = 1.0
+#: s of silence on every link of an arm after which its devices count as lost
+LOST_AFTER = 1.0
+
+
+def check_seconds(flag: str, value: float | None, most: float) -> None:
+    """BadInput unless `value` (None: not given) is a finite number of seconds in (0, most]."""
+    if value is not None and not (math.isfinite(value) and 0 < value <= most):
+        raise BadInput(f"{flag}: expected seconds in (0, {most:g}], got {value!r}")
+
+
+class _FirstLine(logging.Formatter):
+    """A python-can record as one line: its message up to any traceback text it carries."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        lines = record.getMessage().split("Traceback")[0].strip().splitlines() or [""]
+        return f"python-can {record.levelname.lower()}: {lines[0].strip()}"
+
+
+@contextlib.contextmanager
+def can_log_on_one_line() -> Iterator[None]:
+    """Within the block, python-can logs one line a record on stderr, never to stdout and
+    never with a traceback (its socketcand client logs a failed recv with one)."""
+    log = logging.getLogger("can")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_FirstLine())
+    before = log.handlers[:], log.propagate
+    log.handlers[:], log.propagate = [handler], False
+    try:
+        yield
+    finally:
+        log.handlers[:], log.propagate = before
+
+
+def bench_path(name: str) -> Path:
+    """An existing file, or a bench bundled in harness/benches/ by its name."""
+    candidate = Path(name)
+    if candidate.exists():
+        return candidate
+    bundled = BENCH_DIR / f"{name}.yaml"
+    if not bundled.exists():
+        known = sorted(p.stem for p in BENCH_DIR.glob("*.yaml"))
+        raise FileNotFoundError(f"no bench file {name!r}: bundled ones are {known}, or give a path")
+    return bundled
+
+
+def _ms(seconds: float) -> float | None:
+    return round(seconds * 1e3, 3) if math.isfinite(seconds) else None
+
+
+def _who(arm: int) -> str:
+    """Who an event is about: arm 0 is the whole controller (its loop overruns, the camera)."""
+    return f"PSM{arm}" if arm else "controller"
+
+
+def device_names(arm: int) -> tuple[str, str]:
+    """The names the report gives an arm's master and PSM: master_right, psm1."""
+    side, psm = PAIRS[arm]
+    return f"master_{side}", psm
+
+
+class DryRun:
+    """One controller driven tick by tick, with what its report needs gathered outside `update`.
+
+    It also tells when the devices are gone: `stop` is set, with `stopped_by` and `lost`
+    saying why, when a master has sent nothing `master_deadline` s after the first tick,
+    or when every link of an arm has been silent for `lost_after` s (a device never heard
+    counts as silent since the first tick). `lost` then names every device silent that
+    long, and every master whose connection has closed.
+    """
+
+    def __init__(self, controller: Controller, clock: Clock, period: float = PERIOD,
+                 say: Callable[[str], None] = print, master_deadline: float = MASTER_DEADLINE,
+                 lost_after: float = LOST_AFTER, addresses: Mapping[str, str] | None = None,
+                 view: ControllerView | None = None) -> None:
+        self.controller, self.clock, self.period, self.say = controller, clock, period, say
+        self.view = view  # a live view of what the controller sees
+        self.master_deadline, self.lost_after = master_deadline, lost_after
+        self.addresses = dict(addresses or {})
+        self.update_s: list[float] = []
+        self.stop = threading.Event()
+        self.stopped_by: str | None = None
+        self.lost: list[str] = []
+        self._started: float | None = None
+        arms = controller.links
+        self._ages = {name: math.inf for arm in arms for name in device_names(arm)}
+        self.quiet_ticks = dict.fromkeys(arms, 0)  # ticks since any link of the arm was last heard
+        self._seen_safety = dict.fromkeys(arms, 0)
+        self._seen_events = 0
+        self.event_counts: Counter[str] = Counter()
+        self.max_master_age = dict.fromkeys(arms, 0.0)
+        self.max_heartbeat_age = dict.fromkeys(arms, 0.0)
+        self.fresh_state_ticks = dict.fromkeys(arms, 0)
+        self._last_state_time = dict.fromkeys(arms, None)
+        self._next_status = STATUS_EVERY
+
+    def tick(self, now: float) -> None:
+        start = perf_counter()
+        self.controller.update(now, self.period)
+        self.update_s.append(perf_counter() - start)
+        if self.view is not None:
+            self.view.after_update(now)
+        self._watch(now)
+        self._check_links(now)
+
+    def _check_links(self, now: float) -> None:
+        """Stop the run once a master never spoke by its deadline or an arm's links are all silent."""
+        if self._started is None:
+            self._started = now
+        running = now - self._started
+        silence = {}
+        for arm, link in self.controller.links.items():
+            master, psm = device_names(arm)
+            ages = {master: link.master.age(), psm: link.psm.heartbeat_age()}
+            if any(age < self._ages[name] for name, age in ages.items()):  # a fresh frame resets an age
+                self.quiet_ticks[arm] = 0
+            else:
+                self.quiet_ticks[arm] += 1
+            self._ages.update(ages)
+            silence.update({name: min(age, running) for name, age in ages.items()})
+        if running >= self.master_deadline:
+            mute = [device_names(arm)[0] for arm, link in self.controller.links.items() if link.master.latest is None]
+            if mute:
+                self._lose(mute, f"no master frames for {self.master_deadline:g} s from {self._where(mute)}")
+                return
+        gone = [arm for arm in self.controller.links
+                if all(silence[name] >= self.lost_after for name in device_names(arm))]
+        if gone:
+            closed = {device_names(arm)[0] for arm, link in self.controller.links.items() if not link.master.connected}
+            lost = [name for name, quiet in silence.items() if quiet >= self.lost_after or name in closed]
+            arms = " and ".join(f"PSM{arm}" for arm in gone)
+            self._lose(lost, f"every link of {arms} silent for {self.lost_after:g} s; lost {self._where(lost)}")
+
+    def _where(self, names: list[str]) -> str:
+        return ", ".join(f"{name} ({self.addresses[name]})" if name in self.addresses else name for name in names)
+
+    def _lose(self, lost: list[str], reason: str) -> None:
+        self.lost, self.stopped_by = lost, reason
+        self.stop.set()
+
+    def _watch(self, now: float) -> None:
+        for arm, link in self.controller.links.items():
+            events = link.supervisor.events
+            for event in events[self._seen_safety[arm]:]:
+                self.say(f"{event.time:9.3f} s  PSM{arm} -> {event.state.value}: {event.reason}")
+            self._seen_safety[arm] = len(events)
+            if link.master.latest is not None:
+                self.max_master_age[arm] = max(self.max_master_age[arm], link.master.age())
+            if link.psm.robot_state is not None:
+                self.max_heartbeat_age[arm] = max(self.max_heartbeat_age[arm], link.psm.heartbeat_age())
+            try:
+                stamp = link.psm.measured_js().timestamp
+            except PsmNotReady:
+                continue
+            if stamp != self._last_state_time[arm]:
+                self.fresh_state_ticks[arm] += 1
+                self._last_state_time[arm] = stamp
+        for event in self.controller.events[self._seen_events:]:
+            key = f"{_who(event.arm)} {event.kind}"
+            if not self.event_counts[key]:
+                self.say(f"{event.time:9.3f} s  {key}: {event.detail} (further ones counted)")
+            self.event_counts[key] += 1
+        self._seen_events = len(self.controller.events)
+        if now >= self._next_status:
+            self._next_status += STATUS_EVERY
+            self.say(f"{now:9.3f} s  " + "  ".join(
+                f"PSM{arm} {link.supervisor.state.value} (master {_ms(link.master.age())} ms, "
+                f"heartbeat {_ms(link.psm.heartbeat_age())} ms)" for arm, link in self.controller.links.items()))
+
+    def figures(self) -> dict:
+        arms = {}
+        for arm, link in self.controller.links.items():
+            master, psm = link.master, link.psm
+            master_name, psm_name = device_names(arm)
+            arms[psm_name] = {
+                "supervisor": link.supervisor.state.value,
+                "quiet_ticks": self.quiet_ticks[arm],
+                "master": {"lost": master_name in self.lost,
+                           "connected": master.connected, "accepted": master.decoder.accepted,
+                           "missed": master.decoder.missed, "rejected": dict(master.decoder.rejected),
+                           "age_ms": _ms(master.age()), "max_age_ms": _ms(self.max_master_age[arm])},
+                "psm": {"robot_state": "lost" if psm_name in self.lost else psm.robot_state, "fault": psm.fault_code,
+                        "ticks_with_fresh_state": self.fresh_state_ticks[arm], "rejected": dict(psm.rejected),
+                        "bus_errors": psm.bus_errors, "send_errors": psm.send_errors,
+                        "heartbeat_age_ms": _ms(psm.heartbeat_age()),
+                        "max_heartbeat_age_ms": _ms(self.max_heartbeat_age[arm])},
+            }
+        times = np.array(self.update_s or [0.0]) * 1e6
+        return {
+            "stopped_by": self.stopped_by,
+            "lost": self.lost,
+            "arms": arms,
+            "safety_events": [{"time": e.time, "arm": e.arm, "state": e.state.value, "reason": e.reason}
+                              for e in self.controller.safety_events()],
+            "controller_events": dict(self.event_counts + Counter(  # repeats are counted, not stored
+                {f"{_who(arm)} {kind}": n for (arm, kind), n in self.controller.repeats.items()})),
+            "update_median_us": float(np.median(times)), "update_p99_us": float(np.percentile(times, 99)),
+            "update_max_us": float(times.max()),
+        }
+
+
+def _report(figures: dict) -> str:
+    lines = [f"{'':6s} {'supervisor':10s} {'master accepted/missed':>22s} {'max age ms':>10s} "
+             f"{'PSM state':>9s} {'fresh ticks':>11s} {'max heartbeat ms':>16s}  rejected"]
+    for name, arm in figures["arms"].items():
+        m, p = arm["master"], arm["psm"]
+        rejected = {f"master {k}": v for k, v in m["rejected"].items()} | {f"bus {k}": v for k, v in p["rejected"].items()}
+        lines.append(f"{name:6s} {arm['supervisor']:10s} {m['accepted']:>13d}/{m['missed']:<8d} "
+                     f"{m['max_age_ms']!s:>10s} {p['robot_state']!s:>9s} {p['ticks_with_fresh_state']:>11d} "
+                     f"{p['max_heartbeat_age_ms']!s:>16s}  {rejected or '-'}")
+    lines.append(f"update() median {figures['update_median_us']:.1f} us, p99 {figures['update_p99_us']:.1f} us, "
+                 f"max {figures['update_max_us']:.1f} us; {figures['ticks']} ticks, {figures['overruns']} overruns "
+                 f"(lateness p99 {figures['late_p99_us']:.0f} us, max {figures['late_max_us']:.0f} us)")
+    if figures["controller_events"]:
+        lines.append(f"controller events: {figures['controller_events']}")
+    if figures["lost"]:
+        lines.append(f"lost: {', '.join(figures['lost'])}")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    check_seconds("--duration", args.duration, MAX_DURATION)
+    check_seconds("--master-deadline", args.master_deadline, MAX_MASTER_DEADLINE)
+    try:
+        path = bench_path(args.bench)
+        bench = load_bench(path)
+    except (FileNotFoundError, BenchError) as error:
+        raise BadInput(str(error)) from None
+    with can_log_on_one_line(), live_view(args.live, budget=None) as live:
+        return _run(args, path, bench, live)
+
+
+def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveView | None = None) -> int:
+    clock = MonotonicClock()
+    with ExitStack() as resources:
+        try:
+            controller = build_controller(bench, clock, resources)
+        except DeviceOpenError as error:
+            print(f"ciac-harness controller: could not open {error}")
+            return ExitStatus.BAD_INPUT
+        print(f"controller on bench {bench.name!r} ({path}): " + ", ".join(
+            f"PSM{arm} <- {master.describe()}, bus {psm.describe()}" for arm, master, psm in bench.arms()), flush=True)
+        addresses = {}
+        for arm, master, psm in bench.arms():
+            master_name, psm_name = device_names(arm)
+            addresses |= {master_name: master.describe(), psm_name: psm.describe()}
+        run = DryRun(controller, clock, PERIOD, master_deadline=args.master_deadline, addresses=addresses,
+                     view=ControllerView(controller, live) if live is not None else None)
+        pacer = Pacer(clock, PERIOD)
+        raised = None
+        try:
+            with interrupt_on_sigterm():
+                pacer.run(run.tick, duration=args.duration, stop=run.stop)
+        except KeyboardInterrupt:
+            print("interrupted")
+        except (can.CanError, OSError) as error:  # a client let a dead link raise (see the report)
+            raised = f"{type(error).__name__}: {error}".split("Traceback")[0].strip()
+        stopped_by = run.stopped_by or raised
+        if stopped_by is not None:
+            print(f"the control loop stopped: {stopped_by}", flush=True)
+        for link in controller.links.values():
+            with suppress(can.CanError, OSError):
+                link.psm.disable()
+        figures = {"bench": str(path), "duration_s": round(clock.now(), 3),
+                   **pacer.figures(), **run.figures(), "stopped_by": stopped_by}
+    print(_report(figures))
+    if args.json:
+        write_atomic(args.json, json.dumps(figures, indent=2).encode())
+    if stopped_by is not None:
+        return ExitStatus.DEVICE_LOST
+    faulted = any(arm["supervisor"] == "FAULT" for arm in figures["arms"].values())
+    return ExitStatus.FAILED if faulted else ExitStatus.DONE
