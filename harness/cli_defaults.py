@@ -10,6 +10,8 @@ from pathlib import Path
 DEFAULT_PORT = 8765
 #: the bench files bundled with the harness, which `--bench NAME` finds by name
 BENCH_DIR = Path(__file__).resolve().parent / "benches"
+#: the bundled fault scenarios (harness.faults.spec), `ciac-harness faults --dir`'s default
+FAULT_DIR = Path(__file__).parent / "scenarios" / "faults"
 #: the bench whose ports `ciac-harness emulate` binds by default
 EMULATED_BENCH = BENCH_DIR / "emulated.yaml"
 #: s within which every master must send its first frame in a dry run
@@ -18,3 +20,6 @@ MASTER_DEADLINE = 2.0
 MAX_DURATION, MAX_MASTER_DEADLINE = 7 * 24 * 3600.0, 3600.0
 #: both masters follow a Foxglove client (harness.foxglove_hand)
 FOXGLOVE_HAND = "foxglove"
+#: what `--cluster` takes, for every command that runs jobs (harness.jobs)
+CLUSTER_HELP = ("run the jobs on a Dask cluster: a scheduler ADDRESS (tcp://HOST:PORT) or local[:N] "
+                "(N worker processes on 127.0.0.1); needs the 'cluster' extra; overrides --jobs")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from controller.surgeme import Surgeme
-from harness.commands.dataset import recording_name, surgeme_labels, to_recording, write_manifest, write_run
+from harness.datasets.writer import recording_name, surgeme_labels, to_recording, write_manifest, write_run
 from harness.datasets.stitches import read_stitches
 from harness.training.data import load_dataset
 from harness.training.folds import kfold

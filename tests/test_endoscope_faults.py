@@ -6,7 +6,7 @@ import pytest
 
 from controller.vision import MarkerTracker, Refusal
 from firmware_io.endoscope import CameraModel
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ScenePoses
 from harness.emulators.endoscope_faults import (
     CoverTarget, CrossingInstrument, EndoscopeFaults, FaultyEndoscope, FeedFault, ImagePolygon, RandomFeedFaults,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from firmware_io.endoscope import CameraModel, Frame, FrameSource
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ScenePoses
 from harness.emulators.endoscope_faults import CoverTarget
 from harness.scene import Scene

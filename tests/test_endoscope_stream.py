@@ -15,7 +15,7 @@ import pytest
 from controller.vision import MarkerTracker
 from firmware_io.clock import MonotonicClock
 from firmware_io.endoscope import CameraModel, VideoCaptureSource
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ScenePoses
 from harness.emulators.mjpeg import MjpegServer
 from harness.scene import Scene

@@ -6,20 +6,10 @@ the decoder must reject on the field itself, and the counts are known in advance
 """
 from __future__ import annotations
 
-import argparse
-
 import pytest
 
-from harness.commands import fuzz
+from harness.cli import main
 from harness.fuzzing.sigma7 import FRAMING, run_sigma7_fuzz
-
-
-def main(argv: list[str]) -> int:
-    """`ciac-harness ARGV` for this one command (harness.cli would import every command)."""
-    parser = argparse.ArgumentParser()
-    fuzz.register(parser.add_subparsers())
-    args = parser.parse_args(argv)
-    return args.func(args)
 
 
 @pytest.mark.parametrize("key", [None, bytes(range(32))], ids=["plain", "authenticated"])

@@ -8,7 +8,7 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from controller.intent import IntentEstimator
-from harness.commands.intent_bench import FRACTIONS, run_bench
+from harness.benchmarks.intent import FRACTIONS, run_benchmark
 
 
 def test_reference_really_is_a_filterpy_kalman_filter() -> None:
@@ -76,7 +76,7 @@ def test_bad_input_is_refused_and_leaves_the_filter_unchanged() -> None:
 
 
 def test_estimate_is_nearer_the_target_than_the_delayed_master() -> None:
-    result = run_bench(seed=7, repeats=1, backends=("scalar",))
+    result = run_benchmark(seed=7, repeats=1, backends=("scalar",))
     med = result["median_distance_m"]
     assert result["reaches"] == 16
     for f in FRACTIONS:

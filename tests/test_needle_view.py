@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from controller import markers
 from firmware_io.endoscope import CameraModel
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.camera_link import LockstepCamera
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ImageOutlines, ScenePoses
 from harness.rig import build_rig

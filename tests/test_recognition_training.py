@@ -8,10 +8,11 @@ import torch
 from controller.recognition.model import load_model, save_model
 from harness.cli import main
 from harness.datasets.stitches import write_stitches
+from harness.training.config import TrainConfig
 from harness.training.evaluation import predict_recording, raw_accuracy, summarise
 from harness.training.folds import inner_split, kfold, leave_one_user_out
 from harness.training.synthetic import synthetic_recordings
-from harness.training.trainer import TrainConfig, WindowBank, class_weights, train_model
+from harness.training.trainer import WindowBank, class_weights, train_model
 
 
 def test_kfold_splits_whole_recordings_evenly():

@@ -98,7 +98,7 @@ class _Boom:
         pass
 
 
-@pytest.mark.parametrize("base, runner", [("target-reaching", "harness.commands.run.run_scenario"),
+@pytest.mark.parametrize("base, runner", [("target-reaching", "harness.runner.run_scenario"),
                                           ("four-throw-suture", "harness.suture.runner.run_suture")])
 def test_a_run_that_raises_at_tick_1_leaves_the_previous_report_byte_identical(tmp_path, monkeypatch, capsys,
                                                                                base, runner):

@@ -1,7 +1,7 @@
 """The real-parts floor of `ciac-harness bench` moves real bytes and steps real physics."""
 import math
 
-from harness.speed_floor import measure_floor
+from harness.benchmarks.speed_floor import measure_floor
 
 
 def test_floor_reports_each_part_and_the_bound_it_sets():

@@ -1,21 +1,11 @@
-"""The vision subcommands end to end, small: pybullet PSMs, renderer, tracker, registration.
-
-They are parsed by this module's own `register` (what `ciac-harness` discovers), without
-importing every other subcommand (some load torch, which costs seconds)."""
+"""The vision subcommands end to end, small: pybullet PSMs, renderer, tracker, registration,
+through `ciac-harness` itself (`harness.cli.main`)."""
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
-from harness.commands import vision
-
-
-def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    vision.register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
+from harness.cli import main
 
 
 def test_vision_accuracy_writes_the_table_and_vision_beats_kinematics(tmp_path: Path, capsys) -> None:  # noqa: ANN001

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from controller.registration import RegistrationError, keydot_in_psm1, register
 from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ScenePoses
 from harness.scene import Scene
 

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from controller import markers
 from controller.vision import MarkerTracker, Refusal, TrackerLimits
 from firmware_io.endoscope import CameraModel, Frame
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ImageOutlines, RenderedFrame, ScenePoses
 from harness.scene import Scene
 

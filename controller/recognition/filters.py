@@ -14,17 +14,14 @@ The grammar filter is in `controller.recognition.grammar`.
 """
 from __future__ import annotations
 
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from controller.recognition.grammar import GrammarFilter, SurgemeGrammar
+from controller.recognition.post_kinds import PostKind
 from controller.surgeme import Surgeme
-
-PostKind = Literal["ema", "grammar"]
-POST_KINDS: tuple[str, ...] = ("ema", "grammar")
-
 
 class PostFilter(Protocol):
     """One softmax in per step, the held class out."""

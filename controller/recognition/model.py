@@ -32,7 +32,7 @@ import io
 import json
 import os
 import struct
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -41,6 +41,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from torch import nn
 
+from controller.recognition.architecture import Architecture
 from controller.recognition.features import (
     CLIP_SIGMA, FEATURE_NAMES, N_FEATURES, RATE_HZ, WINDOW_STEPS, Normalisation,
 )
@@ -57,22 +58,6 @@ MAX_RATE_HZ = 1000.0
 
 class ModelFileError(ValueError):
     """A model file that is not one, is of another version, or disagrees with this code."""
-
-
-@dataclass(frozen=True)
-class Architecture:
-    """Hyperparameters that fix the network's shape (stored in the model file)."""
-
-    d_model: int = 64
-    heads: int = 4
-    layers: int = 2
-    feedforward: int = 128
-    hidden: int = 64
-    dropout: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.d_model % self.heads:
-            raise ValueError(f"d_model {self.d_model} must be a multiple of heads {self.heads}")
 
 
 class SurgemeTransformer(nn.Module):

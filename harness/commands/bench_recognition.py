@@ -1,33 +1,11 @@
-"""`ciac-harness bench-recognition`: online inference per step and training throughput.
-
-Online: an `OnlineSurgemeClassifier` is fed one 20 Hz step at a time (after filling
-its window), timing each `push` (inference + EMA + threshold), as the controller would
-pay it; the eager module's batch-1 forward is timed beside it for the ratio, and the
-grammar HMM filter's update alone (the model's grammar, or a uniform one for a model
-without), which replaces the EMA under `--post grammar`. Training:
-one epoch of `train_model` over synthetic recordings at stride 1, in windows per second.
-Wall-clock timing is the point here; nothing in a scenario path reads it.
-"""
+"""`ciac-harness bench-recognition`: surgeme inference per step and training throughput
+(`harness.benchmarks.recognition`), printed as a table."""
 from __future__ import annotations
 
 import argparse
-import json
-import time
-from dataclasses import replace
 
-import numpy as np
-import torch
-from rich.console import Console
-from rich.table import Table
-
-from controller.recognition.features import N_FEATURES
-from controller.recognition.grammar import GrammarFilter, SurgemeGrammar
-from controller.recognition.model import SurgemeTransformer
-from controller.recognition.online import OnlineSurgemeClassifier
-from harness.atomic import write_atomic
-from harness.cli_types import load_model_flag, model_file, non_negative_int, output_file, positive_int
-from harness.training.synthetic import synthetic_recordings
-from harness.training.trainer import TrainConfig, WindowBank, train_model
+from harness.cli_types import model_file, non_negative_int, output_file, positive_int
+from harness.training.config import TrainConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,67 +16,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--threads", type=positive_int, default=TrainConfig().threads, help="torch threads for training")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--json", type=output_file)
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=main)
 
 
-def _stats(seconds: list[float]) -> dict[str, float]:
-    ms = np.asarray(seconds) * 1e3
-    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)), "samples": len(ms)}
+def main(args: argparse.Namespace) -> int:
+    import json
 
+    from rich.console import Console
+    from rich.table import Table
 
-def run(args: argparse.Namespace) -> int:
-    torch.manual_seed(args.seed)
-    model = load_model_flag(args.model) if args.model else SurgemeTransformer().eval()
-    rng = np.random.default_rng(args.seed)
-    online = OnlineSurgemeClassifier(model)
-    period = online.period
-    stream = rng.normal(size=(online.window + args.steps, N_FEATURES))
-    for k in range(online.window):
-        online.push(k * period, stream[k])
-    step_times = []
-    for k in range(online.window, len(stream)):
-        t0 = time.perf_counter()
-        online.push(k * period, stream[k])
-        step_times.append(time.perf_counter() - t0)
-    eager_times = []
-    window = torch.from_numpy(stream[:online.window].astype(np.float32)).unsqueeze(0)
-    with torch.inference_mode():
-        for _ in range(min(args.steps, 500)):
-            t0 = time.perf_counter()
-            model(window)
-            eager_times.append(time.perf_counter() - t0)
-    grammar_filter = GrammarFilter(model.grammar or SurgemeGrammar.uniform())
-    grammar_times = []
-    for p in rng.dirichlet(np.ones(5), size=args.steps):
-        t0 = time.perf_counter()
-        grammar_filter.update(p)
-        grammar_times.append(time.perf_counter() - t0)
-    online_stats, eager_stats, grammar_stats = _stats(step_times), _stats(eager_times), _stats(grammar_times)
+    from harness.atomic import write_atomic
+    from harness.benchmarks.recognition import recognition_figures
+    from harness.cli_types import load_model_flag
 
-    recordings = synthetic_recordings(args.train_recordings, 600, args.seed)
-    windows = len(WindowBank(recordings))
-    config = replace(TrainConfig(), epochs=1, stride=1, seed=args.seed, threads=args.threads, validation_fraction=0.0)
-    t0 = time.perf_counter()
-    train_model(recordings, config, strategy=None)
-    train_seconds = time.perf_counter() - t0
-    result = {
-        "online_step": online_stats, "eager_forward_batch1": eager_stats, "grammar_filter_update": grammar_stats,
-        "eager_over_online": eager_stats["median_ms"] / online_stats["median_ms"],
-        "training": {"windows": windows, "seconds": train_seconds, "windows_per_s": windows / train_seconds,
-                     "threads": args.threads, "batch_size": config.batch_size},
-    }
+    model = load_model_flag(args.model) if args.model else None
+    result = recognition_figures(model, args.steps, args.train_recordings, args.threads, args.seed)
+    online_stats = result["online_step"]
     table = Table(title="surgeme recognition")
     for column in ("what", "median", "p99", "n"):
         table.add_column(column, justify="left" if column == "what" else "right")
     table.add_row("online step (push: inference + EMA)", f"{online_stats['median_ms']:.3f} ms",
                   f"{online_stats['p99_ms']:.3f} ms", str(online_stats["samples"]))
-    for what, stats in (("eager forward, batch 1", eager_stats), ("grammar filter update", grammar_stats)):
+    for what, key in (("eager forward, batch 1", "eager_forward_batch1"), ("grammar filter update", "grammar_filter_update")):
+        stats = result[key]
         table.add_row(what, f"{stats['median_ms']:.3f} ms", f"{stats['p99_ms']:.3f} ms", str(stats["samples"]))
     console = Console()
     console.print(table)
+    training = result["training"]
     console.print(f"eager / online median: {result['eager_over_online']:.2f}x; training: "
-                  f"{result['training']['windows_per_s']:.0f} windows/s ({windows} windows, "
-                  f"{args.threads} threads, batch {config.batch_size})")
+                  f"{training['windows_per_s']:.0f} windows/s ({training['windows']} windows, "
+                  f"{args.threads} threads, batch {training['batch_size']})")
     if args.json is not None:
         write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
     return 0

@@ -4,17 +4,13 @@ same in one process, a process pool or on a Dask cluster."""
 from __future__ import annotations
 
 import argparse
-import json
-import time
-from dataclasses import fields
+from typing import TYPE_CHECKING
 
-from harness.atomic import write_atomic
+from harness.cli_defaults import CLUSTER_HELP, FAULT_DIR
 from harness.cli_types import existing_folder, non_negative_int, output_file, positive_int
-from harness.faults.matrix import FaultRow, matrix_json, print_matrix
-from harness.faults.run import run_fault
-from harness.faults.spec import FAULT_DIR, FaultScenario, load_faults
-from harness.jobs import Backend, Job, JobsFailed, run_jobs
-from harness.jobs.runner import CLUSTER_HELP
+
+if TYPE_CHECKING:
+    from harness.faults.spec import FaultScenario
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,12 +26,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def fault_job(job: tuple[FaultScenario, int]) -> dict:
     """One fault run as a job: its matrix row's fields."""
+    from dataclasses import fields
+
+    from harness.faults.matrix import FaultRow
+    from harness.faults.run import run_fault
+
     fault, seed = job
     row = run_fault(fault, seed=seed)
     return {f.name: getattr(row, f.name) for f in fields(FaultRow)}
 
 
 def main(args: argparse.Namespace) -> int:
+    import json
+    import time
+
+    from harness.atomic import write_atomic
+    from harness.faults.matrix import FaultRow, matrix_json, print_matrix
+    from harness.faults.spec import load_faults
+    from harness.jobs import Backend, Job, JobsFailed, run_jobs
+
     backend = Backend.from_args(args)
     faults = load_faults(args.dir, args.only)  # every file checked whole before the first runs
     start = time.perf_counter()  # reported only

@@ -14,17 +14,10 @@ import dataclasses
 import json
 from pathlib import Path
 
-from controller.recognition.model import ModelFileError
-from harness.atomic import atomic_folder, write_atomic
+from harness.cli_defaults import DEFAULT_PORT
 from harness.cli_types import (int_at_least, model_file, non_negative_float, non_negative_int, output_file, output_folder,
                                positive_int)
 from harness.exit_status import BadInput
-from harness.live import DEFAULT_PORT, live_view
-from harness.recording import RECORDING
-from harness.report import result_table, write_report
-from harness.runner import run_scenario
-from harness.scenarios import load_scenario
-from harness.suture.task import SutureTask
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,6 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from harness.atomic import atomic_folder, write_atomic
+    from harness.live import live_view
+    from harness.recording import RECORDING
+    from harness.report import result_table, write_report
+    from harness.runner import run_scenario
+    from harness.scenarios import load_scenario
+    from harness.suture.task import SutureTask
+
     scenario = load_scenario(args.scenario)
     out = args.out or Path("reports") / f"{scenario.name}-{args.controller}-s{args.seed}"
     if isinstance(scenario.task, SutureTask):
@@ -68,6 +69,10 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _suture(args: argparse.Namespace, scenario, out: Path) -> int:
+    from controller.recognition.model import ModelFileError
+    from harness.atomic import atomic_folder, write_atomic
+    from harness.live import live_view
+    from harness.recording import RECORDING
     from harness.suture.report import result_table as suture_table
     from harness.suture.report import write_suture_run_report
     from harness.suture.runner import run_suture

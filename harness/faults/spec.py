@@ -16,11 +16,10 @@ from typing import Any, Literal
 
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
+from harness.cli_defaults import FAULT_DIR
 from harness.exit_status import BadInput
-from harness.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from harness.scenarios import Scenario, load_scenario
 from harness.schema import FileModel, load_yaml_model
-
-FAULT_DIR = SCENARIO_DIR / "faults"
 
 
 class Reaction(FileModel):

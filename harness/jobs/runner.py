@@ -19,8 +19,6 @@ from harness.jobs.progress import job_progress
 from harness.jobs.store import JobStore, round_trip
 
 Outcomes = Iterator[tuple[int, Any, BaseException | None]]
-CLUSTER_HELP = ("run the jobs on a Dask cluster: a scheduler ADDRESS (tcp://HOST:PORT) or local[:N] "
-                "(N worker processes on 127.0.0.1); needs the 'cluster' extra; overrides --jobs")
 
 
 @dataclass(frozen=True)

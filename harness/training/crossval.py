@@ -17,9 +17,10 @@ import numpy as np
 from controller.recognition.filters import PostConfig
 from controller.recognition.model import save_model
 from harness.jobs import Backend, Job, run_jobs
+from harness.training.config import TrainConfig
 from harness.training.evaluation import RecordingResult, predict_recording, summarise
 from harness.training.folds import Fold
-from harness.training.trainer import TrainConfig, Trained, train_model
+from harness.training.trainer import Trained, train_model
 
 
 def selection_record(trained: Trained) -> dict[str, Any]:

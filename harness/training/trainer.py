@@ -31,7 +31,7 @@ import copy
 import math
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -39,31 +39,14 @@ from torch import nn
 
 from controller.recognition.features import WINDOW_STEPS, Normalisation, window_end_indices
 from controller.recognition.grammar import SurgemeGrammar
-from controller.recognition.model import Architecture, SurgemeTransformer
+from controller.recognition.model import SurgemeTransformer
 from controller.surgeme import Surgeme
 from harness.datasets import Recording
+from harness.training.config import TrainConfig
 from harness.training.evaluation import raw_accuracy
 from harness.training.folds import inner_split
 
 _GRAD_CLIP = 1.0
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    epochs: int = 30
-    batch_size: int = 64
-    learning_rate: float = 1e-3
-    weight_decay: float = 0.01
-    stride: int = 3
-    class_weighting: bool = True
-    label_smoothing: float = 0.05
-    gain_sigma: float = 0.1
-    noise_sigma: float = 0.05
-    seed: int = 0
-    threads: int = 1
-    #: share of the training users (or recordings) held out to choose the epoch; 0: none, keep the last epoch
-    validation_fraction: float = 0.2
-    architecture: Architecture = field(default_factory=Architecture)
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """What the real parts alone cost per lock-step tick, with no logic around them.
 
-`ciac-harness bench` reports the real-time factor of a whole run; this measures the
+`harness.benchmarks.lockstep` (`ciac-harness bench`) times a whole run; this measures the
 floor under it: per tick, the bytes of both sigma.7 links through loopback TCP (one
 encoded state frame each, read without blocking as `Sigma7Client` reads), the joint-bus
 frames of both arms through python-can buses of the rig's interface (a setpoint down

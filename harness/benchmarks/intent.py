@@ -1,4 +1,4 @@
-"""`ciac-harness bench-intent`: does the IAC estimate beat the delayed master on reaching?
+"""Does the IAC estimate beat the delayed master on reaching? (`ciac-harness bench-intent`)
 
 The operator's hand makes minimum-jerk reaches (distances 15 to 60 mm as in the paper's
 target-reaching study, several durations, random directions and starts, seeded). The
@@ -11,15 +11,13 @@ At 25, 50 and 75 % of each movement (in the hand's own time: the controller has 
 hand of 50 ms before) it measures the distance to the reach's end point, the true target,
 of the estimate tau_hat and of the delayed master position, and prints the medians over
 reaches. Both filter backends see the same inputs: the distances are filterpy's (the
-reference), the scalar form's largest deviation from it is printed, and so are the median
+reference), the scalar form's largest deviation from it is given, and so are the median
 wall times of one filter step of each, and of one whole CiacBlender.step in Push (per
-backend, with the orientation pedal off and on). Exit status 1 if the estimate is not nearer than
-the delayed master at all three points (an accuracy claim, not a timing).
+backend, with the orientation pedal off and on). The command exits 1 if the estimate is not
+nearer than the delayed master at all three points (an accuracy claim, not a timing).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from typing import Any
 
@@ -29,8 +27,6 @@ from controller.ciac import CiacBlender, CiacConfig
 from controller.confidence import LinearRampConfidence
 from controller.intent import IntentEstimator
 from controller.surgeme import Surgeme
-from harness.atomic import write_atomic
-from harness.cli_types import non_negative_float, non_negative_int, output_file, positive_int
 
 DISTANCES = (0.015, 0.030, 0.045, 0.060)
 DURATIONS = (0.8, 1.2, 1.6, 2.0)
@@ -50,7 +46,7 @@ def _defaults() -> dict[str, Any]:
     return {name: fields[name].default for name in ("dt", "L1", "L2", "q", "r", "lead")}
 
 
-def run_bench(
+def run_benchmark(
     seed: int = 1,
     repeats: int = 3,
     delay: float = 0.05,
@@ -132,36 +128,3 @@ def blender_step_times(ticks: int = 3000) -> dict[str, float]:
                 samples.append(time.perf_counter() - t0)
             times[f"{backend}{', pedal' if pedal else ''}"] = float(np.median(samples))
     return times
-
-
-def _run(args: argparse.Namespace) -> int:
-    result = run_bench(seed=args.seed, repeats=args.repeats, delay=args.delay)
-    med = result["median_distance_m"]
-    print(f"{result['reaches']} minimum-jerk reaches, {args.delay * 1e3:.0f} ms delay, seed {args.seed}")
-    print("movement  estimate (mm)  delayed master (mm)  ratio")
-    for f in FRACTIONS:
-        e, m = med["estimate"][f] * 1e3, med["master"][f] * 1e3
-        print(f"{f * 100:5.0f} %  {e:13.2f}  {m:19.2f}  {e / m:5.2f}")
-    print(f"estimate nearer than the delayed master at 25/50/75 %: {'yes' if result['nearer'] else 'NO'}")
-    steps = result["step_median_s"]
-    ratio = steps["filterpy"] / steps["scalar"]
-    print(
-        f"filter step median: filterpy {steps['filterpy'] * 1e6:.1f} us, scalar {steps['scalar'] * 1e6:.1f} us "
-        f"(filterpy / scalar {ratio:.1f}); largest difference {result['backend_max_difference_m']:.2e} m"
-    )
-    blender = blender_step_times()
-    result["blender_step_median_s"] = blender
-    print("CiacBlender.step median (Push): " + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in blender.items()))
-    if args.json:
-        serialisable = {**result, "median_distance_m": {k: {str(f): v for f, v in d.items()} for k, d in med.items()}}
-        write_atomic(args.json, json.dumps(serialisable, indent=2).encode())
-    return 0 if result["nearer"] else 1
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("bench-intent", help="IAC target estimate vs the delayed master on reaching")
-    parser.add_argument("--seed", type=non_negative_int, default=1)
-    parser.add_argument("--repeats", type=positive_int, default=3, help="passes over the 4 x 4 distance/duration grid")
-    parser.add_argument("--delay", type=non_negative_float, default=0.05, help="teleoperation delay, s (default 0.05)")
-    parser.add_argument("--json", type=output_file, metavar="FILE", help="write the figures there")
-    parser.set_defaults(func=_run)
