@@ -1,8 +1,11 @@
 """`ciac-harness`: one entry point, one module per subcommand under `harness.commands`.
 
 Each module there exposes `register(subparsers)`, which adds its parser and sets
-`func(args) -> int` as the default. Discovery keeps this file free of an if-ladder and
-lets each subcommand live beside what it runs.
+`func(args) -> int` as the default. Discovery keeps this file free of an if-ladder.
+A command module is argparse only: `register` uses light helpers (`harness.cli_types`,
+`harness.cli_defaults`, `harness.exit_status`) and `func` imports the library code it runs
+when it is called, so building the parser loads no torch, pybullet, OpenCV or scipy and
+`ciac-harness --help` starts at once (tests/test_cli_imports.py holds it).
 """
 from __future__ import annotations
 

@@ -1,10 +1,10 @@
 """The dry run as a person runs it: `ciac-harness emulate` in one process, `ciac-harness
 controller --bench` in another, talking over loopback only.
 
-Slow (each CLI start imports the whole harness, several seconds on a busy 2-core box), so
-CI skips it; `pytest -m slow tests/test_emulate_cli.py` runs it. `emulate` runs until it
-is interrupted (the Ctrl-C path) rather than for a fixed --duration, because how long the
-controller takes to start is not something a test may bet on.
+Each command imports only what it runs (harness/commands/ is argparse plus imports on
+call), so it runs in CI. `emulate` runs until it is interrupted (the Ctrl-C path) rather
+than for a fixed --duration, because how long the controller takes to start is not
+something a test may bet on.
 """
 import json
 import signal
@@ -12,13 +12,11 @@ import subprocess
 import sys
 import time
 
-import pytest
 import yaml
 
 CLI = [sys.executable, "-m", "harness.cli"]
 
 
-@pytest.mark.slow
 def test_the_controller_dry_runs_against_emulate_in_another_process(tmp_path):
     ports_file, out = tmp_path / "bench.yaml", tmp_path / "out.json"
     emulate = subprocess.Popen([*CLI, "emulate", "--free-ports", "--ports-file", str(ports_file), "--duration", "120"],

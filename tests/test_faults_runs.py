@@ -10,7 +10,7 @@ import pytest
 
 from controller.rate_limit import RateLimiter
 from harness.cli import main as cli_main
-from harness.faults.injectors import build_injector
+from harness.faults.kinds import build_injector
 from harness.faults.matrix import FaultRow
 from harness.faults.run import run_fault
 from harness.faults.spec import FaultScenario, Reaction, load_faults

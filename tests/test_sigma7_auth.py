@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from test_sigma7_samples import random_state
+from sigma7_samples import random_state
 
 from firmware_io.clock import SimulatedClock
 from firmware_io.sigma7 import FrameType, Sigma7Client, StreamDecoder, encode_frame, state_payload

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_sigma7_samples import assert_sane_state, forces, random_force, random_state, states
+from sigma7_samples import assert_sane_state, forces, random_force, random_state, states
 
 from firmware_io.sigma7 import (
     MAX_FRAME,

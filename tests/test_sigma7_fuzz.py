@@ -12,7 +12,7 @@ from collections import Counter
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from test_sigma7_samples import assert_sane_state
+from sigma7_samples import assert_sane_state
 
 from firmware_io.sigma7 import MAX_FRAME, FrameType, StreamDecoder, encode_frame
 from firmware_io.sigma7_frames import FORCE_PAYLOAD, STATE_PAYLOAD

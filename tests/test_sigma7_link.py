@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from test_sigma7_samples import random_state
+from sigma7_samples import random_state
 
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import HapticDevice, Sigma7Client, encode_state

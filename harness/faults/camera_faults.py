@@ -8,7 +8,7 @@ from firmware_io.clock import Clock
 from firmware_io.endoscope import Frame, FrameSource, NewestFrame
 from harness.emulators.endoscope_faults import CoverTarget, FeedFault
 from harness.emulators.latency import DelayLine, LinkImpairment
-from harness.faults.injector import Injector
+from harness.faults.injector_base import Injector
 from harness.faults.spec import FaultInjection
 from harness.rig import Rig
 from harness.scenarios import Scenario

@@ -14,7 +14,7 @@ from controller import kinematics
 from firmware_io.sigma7 import Sigma7State
 from harness.emulators.latency import LinkImpairment
 from harness.faults import wire
-from harness.faults.injector import Injector
+from harness.faults.injector_base import Injector
 from harness.faults.spec import FaultInjection
 from harness.rig import Rig
 

@@ -11,7 +11,7 @@ import numpy as np
 from firmware_io.psm_bus import PsmNotReady
 from firmware_io.psm_limits import TRACKING_TOLERANCE
 from firmware_io.sigma7 import Sigma7State
-from harness.faults.injector import Injector
+from harness.faults.injector_base import Injector
 from harness.faults.spec import FaultInjection
 from harness.rig import Rig
 

@@ -15,8 +15,8 @@ from firmware_io.sigma7 import Sigma7State
 from harness.faults.bus import BusProbe
 from harness.faults.checker import StateTimeline, check_commands, setpoint_moved_on
 from harness.faults.detect import Detector
-from harness.faults.injector import Injector
-from harness.faults.injectors import build_injector
+from harness.faults.injector_base import Injector
+from harness.faults.kinds import build_injector
 from harness.faults.master_faults import Sigma7WireFault
 from harness.faults.matrix import FaultRow
 from harness.faults.spec import FaultScenario

@@ -114,7 +114,7 @@ class FaultScenario(FileModel):
 def load_fault(path: Path) -> FaultScenario:
     """One fault file, checked whole before anything runs: its schema, its base scenario and
     its injector (kind and parameters); `BadInput` naming the file and the field otherwise."""
-    from harness.faults.injectors import build_injector  # the injectors import this module
+    from harness.faults.kinds import build_injector  # the injectors import this module
 
     fault = load_yaml_model(path, FaultScenario, "a fault scenario")
     try:

@@ -5,5 +5,6 @@
 runs into the paper's figures and tests, `effects` adds effect sizes with bootstrap
 intervals, `power` the participants each effect needs, `tables` writes Tables II and III
 as Markdown beside the paper's numbers (`paper`), `figures` draws the report's plots and
-`report` writes the report folder atomically.
+`report` writes the report folder atomically. `session` holds the bodies of `ciac-harness study`,
+`sizes` the participant counts of the full study and of `--quick`.
 """

@@ -1,4 +1,4 @@
-"""The injector protocol: what every fault kind does around a lock-step run.
+"""The injector base class: what every fault kind does around a lock-step run.
 
 An injector may reshape the scenario before the run (`prepare`: the endoscope's feed
 faults), starts its fault on the first tick at or after `at` (`start`), may act around

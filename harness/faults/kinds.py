@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 from firmware_io.sigma7 import Sigma7State
 from harness.faults.camera_faults import CameraFeed, CameraStale
-from harness.faults.injector import Injector
+from harness.faults.injector_base import Injector
 from harness.faults.master_faults import (
     MUTATIONS,
     LinkLatency,
