@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("controller", "firmware_io", "harness")
 #: sources that read results but never make them (relative to ROOT, folders end in "/"): the
 #: command lines, the runner, the studies' statistics, tables and figures ...
-SUMMARY_SIDE = ("harness/commands/", "harness/jobs/", "harness/study/", "harness/cli.py", "harness/cli_types.py")
+SUMMARY_SIDE = ("harness/commands/", "harness/jobs/", "harness/study/", "harness/cli.py", "harness/cli_types.py",
+                "harness/cli_defaults.py")
 #: ... but not the studies' job functions
 JOB_SIDE = ("harness/study/reaching.py", "harness/study/suture.py")
 
