@@ -28,7 +28,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 
 from controller.bench import PAIRS, BenchConfig, TeleopSettings
 from controller.teleop import R_CAMERA_MASTER

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from controller.camera_setup import read_calibration
 from firmware_io.endoscope import CameraModel
 from harness.cli import main
-from harness.commands.vision import park_joints, view_joints
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ScenePoses
 from harness.scene import Scene
 

@@ -13,7 +13,7 @@ from controller.assembly import build_controller
 from controller.bench import load_bench
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import Buttons
-from harness.commands.controller import DryRun
+from harness.dry_run import DryRun
 from harness.emulate import EmulatedDvrk, EmulatePorts, Pacer, WanderingHand
 
 BUNDLED = Path(__file__).resolve().parent.parent / "harness" / "benches" / "emulated.yaml"

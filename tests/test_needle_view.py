@@ -7,8 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from controller import markers
 from firmware_io.endoscope import CameraModel
-from harness.commands.vision import park_joints, view_joints
 from harness.lockstep.camera_link import LockstepCamera
+from harness.vision_experiments import park_joints, view_joints
 from harness.emulators.endoscope import EmulatedEndoscope, EndoscopeConfig, ImageOutlines, ScenePoses
 from harness.lockstep.rig import build_rig
 from harness.reaching.runner import _start_joints, _to_world

@@ -18,22 +18,18 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from controller.bench import dump_bench, load_bench
-from harness.atomic import write_atomic
-from harness.cli_types import model_file, output_file
-from harness.commands.controller import BENCH_DIR, MAX_DURATION, check_seconds
-from harness.emulate import (
-    FOXGLOVE_HAND,
-    HANDS,
-    EmulatedDvrk,
-    EmulatePorts,
-    Pacer,
-    interrupt_on_sigterm,
-)
-from harness.exit_status import BadInput
-from harness.live import DEFAULT_PORT, LiveView, live_view
+from typing import TYPE_CHECKING
 
-BUNDLED = BENCH_DIR / "emulated.yaml"
+from harness.cli_defaults import DEFAULT_PORT, EMULATED_BENCH, FOXGLOVE_HAND, MAX_DURATION
+from harness.cli_types import model_file, output_file
+from harness.exit_status import BadInput
+
+if TYPE_CHECKING:
+    from harness.emulate import EmulatePorts
+    from harness.live import LiveView
+
+#: the hands of harness.emulate.HANDS, named here so that the parser does not import pybullet
+HANDS = ("still", "wander")
 MAX_SEED = 2**31 - 1
 SKILLS = ("novice", "intermediate", "expert")
 #: the endoscope's MJPEG port beside those of the bundled bench (which names no camera)
@@ -50,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--ports-file", type=Path, default=None,
                         help="write the bench file (YAML) for the ports actually bound, once every service listens")
     parser.add_argument("--free-ports", action="store_true",
-                        help=f"bind free ports instead of those {BUNDLED.name} names")
+                        help=f"bind free ports instead of those {EMULATED_BENCH.name} names")
     parser.add_argument("--hand", choices=sorted([*HANDS, FOXGLOVE_HAND]), default=None,
                         help="what both masters stream: a seeded minimum-jerk wander (default), a still hand, or a "
                              "person's hand from Foxglove's Teleop panel (needs --live; docs/foxglove/)")
@@ -73,6 +69,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from controller.bench import load_bench
+    from harness.dry_run import check_seconds
+    from harness.emulate import EmulatePorts
+    from harness.live import live_view
+
     check_seconds("--duration", args.duration, MAX_DURATION)
     if not 0 <= args.seed <= MAX_SEED:
         raise BadInput(f"--seed: expected an integer from 0 to {MAX_SEED}, got {args.seed}")
@@ -84,7 +85,7 @@ def main(args: argparse.Namespace) -> int:
             raise BadInput(f"{', '.join(given)}: only with --scenario (a suture scenario such as four-throw-suture)")
     if args.hand == FOXGLOVE_HAND and args.live is None:
         raise BadInput("--hand foxglove: the hand follows a Foxglove client, give --live [PORT] too")
-    ports = EmulatePorts() if args.free_ports else EmulatePorts.of(load_bench(BUNDLED))
+    ports = EmulatePorts() if args.free_ports else EmulatePorts.of(load_bench(EMULATED_BENCH))
     if args.scenario is not None:
         ports = ports if args.free_ports else dataclasses.replace(ports, camera=CAMERA_PORT)
         with live_view(args.live, budget=None) as live:
@@ -95,6 +96,10 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None) -> int:
+    from controller.bench import dump_bench
+    from harness.atomic import write_atomic
+    from harness.emulate import EmulatedDvrk, Pacer, interrupt_on_sigterm
+
     dvrk = EmulatedDvrk(ports, hand=args.hand, seed=args.seed, note=lambda text: print(text, flush=True), live=live)
     try:
         bench = dvrk.start()
@@ -110,7 +115,7 @@ def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None)
     text = dump_bench(bench, "written by `ciac-harness emulate` for the ports it bound")
     if args.ports_file is not None:
         write_atomic(args.ports_file, text.encode())
-    bench_file = args.ports_file or (None if args.free_ports else BUNDLED)
+    bench_file = args.ports_file or (None if args.free_ports else EMULATED_BENCH)
     if bench_file is None:
         print(f"bench file (save it, or give --ports-file):\n{text}")
         bench_file = "FILE"
@@ -133,6 +138,8 @@ def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None)
 def _serve_suture(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None) -> int:
     """`--scenario`: the suture world served until the operator finishes (or --duration, Ctrl-C)."""
     from controller.recognition.model import ModelFileError, read_header  # torch: only for the suture
+    from harness.atomic import write_atomic
+    from harness.emulate import Pacer, interrupt_on_sigterm
     from harness.emulate_bench import suture_bench_text
     from harness.emulate_suture import TimelineFile, WallClockSuture
     from harness.scenarios import load_scenario

@@ -14,15 +14,10 @@ import dataclasses
 import json
 from pathlib import Path
 
-from controller.recognition.model import ModelFileError
-from harness.atomic import atomic_folder, write_atomic
+from harness.cli_defaults import DEFAULT_PORT
 from harness.cli_types import (int_at_least, model_file, non_negative_float, non_negative_int, output_file, output_folder,
                                positive_int)
 from harness.exit_status import BadInput
-from harness.live import DEFAULT_PORT, live_view
-from harness.recording import RECORDING
-from harness.scenarios import load_scenario
-from harness.task_kinds import task_kind
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,6 +41,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from controller.recognition.model import ModelFileError
+    from harness.atomic import atomic_folder, write_atomic
+    from harness.live import live_view
+    from harness.recording import RECORDING
+    from harness.scenarios import load_scenario
+    from harness.task_kinds import task_kind
+
     scenario = load_scenario(args.scenario)
     out = args.out or Path("reports") / f"{scenario.name}-{args.controller}-s{args.seed}"
     kind = task_kind(scenario.task.kind)

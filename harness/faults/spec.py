@@ -16,11 +16,10 @@ from typing import Any, Literal
 
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
+from harness.cli_defaults import FAULT_DIR
 from harness.exit_status import BadInput
-from harness.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from harness.scenarios import Scenario, load_scenario
 from harness.schema import FileModel, load_yaml_model
-
-FAULT_DIR = SCENARIO_DIR / "faults"
 
 
 class Reaction(FileModel):
@@ -115,7 +114,7 @@ class FaultScenario(FileModel):
 def load_fault(path: Path) -> FaultScenario:
     """One fault file, checked whole before anything runs: its schema, its base scenario and
     its injector (kind and parameters); `BadInput` naming the file and the field otherwise."""
-    from harness.faults.injectors import build_injector  # the injectors import this module
+    from harness.faults.kinds import build_injector  # the injectors import this module
 
     fault = load_yaml_model(path, FaultScenario, "a fault scenario")
     try:
