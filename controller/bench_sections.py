@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from controller.bench_fields import STRICT, Pose, field_error, rigid_pose
+from controller.calibration_file import read_calibration
 from controller.ciac import CiacConfig
 from firmware_io.endoscope import CameraModel
 
@@ -45,32 +46,6 @@ class Intrinsics(BaseModel):
     fy: float = Field(..., gt=0.0, le=1e5)
     cx: float = Field(..., ge=0.0, le=1e5)
     cy: float = Field(..., ge=0.0, le=1e5)
-
-
-def _read_calibration(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """(K, dist) from an OpenCV FileStorage file with `camera_matrix` and `dist_coeffs`."""
-    if not Path(path).is_file():
-        raise ValueError(f"{path!r}: no such calibration file")
-    try:
-        storage = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError):  # OpenCV's parser error (its binding may wrap it in SystemError)
-        raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML)") from None
-    try:
-        if not storage.isOpened():
-            raise ValueError(f"{path!r}: not an OpenCV FileStorage file (YAML/JSON/XML)")
-        K, dist = storage.getNode("camera_matrix").mat(), storage.getNode("dist_coeffs").mat()
-    finally:
-        storage.release()
-    if K is None or K.shape != (3, 3):
-        raise ValueError(f"{path!r}: needs camera_matrix, a 3x3 matrix")
-    if dist is None or dist.size not in (4, 5):
-        raise ValueError(f"{path!r}: needs dist_coeffs, 4 or 5 numbers (k1 k2 p1 p2 [k3])")
-    dist = np.append(dist.ravel(), [0.0] * (5 - dist.size))
-    try:
-        CameraModel(K=K, dist=dist)
-    except ValueError as error:
-        raise ValueError(f"{path!r}: {error}") from None
-    return K.astype(float), dist.astype(float)
 
 
 class CameraSection(BaseModel):
@@ -124,7 +99,7 @@ class CameraSection(BaseModel):
             if self.distortion is not None:
                 raise ValueError("distortion comes from calibration_file: give one or the other")
             try:
-                K, dist = _read_calibration(self.calibration_file)
+                K, dist, _ = read_calibration(self.calibration_file)
             except ValueError as error:
                 raise field_error("calibration_file", str(error)) from None
         else:

@@ -1,10 +1,8 @@
 """The endoscope's setup in the lab: intrinsics from ChArUco views, T_camera_psm1 from poses.
 
 A lab runs both once per setup (`ciac-harness camera calibrate` and `camera register`);
-their files are what a bench file's `camera` section reads: the calibration as an
-OpenCV FileStorage file (`camera_matrix`, `dist_coeffs`, `image_width`, `image_height`,
-what OpenCV's own calibration samples write) for `calibration_file`, and the
-registration's `T_camera_psm1`.
+their files are what a bench file's `camera` section reads: the calibration file
+(`controller.calibration_file`) for `calibration_file`, and the registration's `T_camera_psm1`.
 
 Calibration: the phantom's ChArUco board (controller.markers) held at a dozen or more
 poses across the view; OpenCV's `CharucoDetector` finds its chessboard corners and
@@ -25,6 +23,7 @@ import cv2
 import numpy as np
 
 from controller import markers
+from controller.calibration_file import read_calibration
 from controller.registration import Registration, keydot_in_psm1, register
 from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel, Frame
@@ -80,41 +79,14 @@ def calibrate(images: Sequence[np.ndarray]) -> Calibration:
     return Calibration(camera, float(rms), len(objects), len(images) - len(objects))
 
 
-def write_calibration(path: Path, calibration: Calibration) -> None:
-    """The calibration as an OpenCV FileStorage file (YAML or JSON by the file's suffix)."""
-    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+def camera_from_file(path: Path) -> CameraModel:
+    """The camera model of a calibration file (`controller.calibration_file`); SetupError if it has none."""
     try:
-        storage.write("image_width", calibration.camera.width)
-        storage.write("image_height", calibration.camera.height)
-        storage.write("camera_matrix", np.asarray(calibration.camera.K))
-        storage.write("dist_coeffs", np.asarray(calibration.camera.dist).reshape(1, 5))
-        storage.write("rms_px", calibration.rms_px)
-        storage.write("views_used", calibration.views_used)
-    finally:
-        storage.release()
-
-
-def read_calibration(path: Path) -> CameraModel:
-    """The camera model of a FileStorage calibration file; SetupError naming what is wrong."""
-    if not Path(path).is_file():
-        raise SetupError(f"{path}: no such calibration file")
-    try:
-        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as error:
-        raise SetupError(f"{path}: not an OpenCV FileStorage file ({' '.join(str(error).split())[:120]})") from None
-    try:
-        K, dist = storage.getNode("camera_matrix").mat(), storage.getNode("dist_coeffs").mat()
-        width, height = storage.getNode("image_width").real(), storage.getNode("image_height").real()
-    finally:
-        storage.release()
-    if K is None or dist is None or dist.size < 4:
-        raise SetupError(f"{path}: needs camera_matrix (3x3) and dist_coeffs (k1 k2 p1 p2 [k3])")
-    coefficients = np.zeros(5)
-    coefficients[:min(5, dist.size)] = dist.ravel()[:5]
-    try:
-        return CameraModel(width=int(width) or 640, height=int(height) or 480, K=K, dist=coefficients)
+        K, dist, size = read_calibration(path)
     except ValueError as error:
-        raise SetupError(f"{path}: {error}") from None
+        raise SetupError(str(error)) from None
+    width, height = size or (CameraModel().width, CameraModel().height)
+    return CameraModel(width=width, height=height, K=K, dist=dist)
 
 
 @dataclass(frozen=True)

@@ -50,11 +50,9 @@ from harness.foxglove_hand import FoxgloveHand
 from harness.live import LiveView
 from harness.operators.min_jerk import Submovement
 from harness.lockstep.rig import aim_joints, hand_state
-from harness.scene import Scene
+from harness.scene import PARKED_TIPS, Scene
 
 PERIOD = 0.001
-#: where each tool tip waits (world frame, m): over the phantom, in view, clear of the other
-PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
 STATUS_EVERY = 5.0
 LIVE_PERIOD = 0.05  # s of wall time between live-view updates (20 Hz)
 _run_ids = itertools.count()
@@ -175,11 +173,6 @@ class EmulatePorts:
         return cls(bench.masters["right"].port, bench.masters["left"].port, int(buses.pop()))
 
 
-def R_camera_psm(scene: Scene, arm: int) -> np.ndarray:
-    """The rotation of a PSM base in the camera frame of `scene`."""
-    return (np.linalg.inv(scene.T_world_camera) @ scene.T_world_psm(arm))[:3, :3]
-
-
 def parked_joints(scene: Scene) -> dict[int, np.ndarray]:
     """Per arm, the joints that put its tool tip at `PARKED_TIPS` with the wrist straight."""
     return {arm: aim_joints((np.linalg.inv(scene.T_world_psm(arm)) @ np.append(PARKED_TIPS[arm], 1.0))[:3])
@@ -189,7 +182,7 @@ def parked_joints(scene: Scene) -> dict[int, np.ndarray]:
 def aligned_rotations(scene: Scene, joints: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
     """Per arm, the master rotation aligned with its tool at `joints`, through the mapping
     the controller uses (teleoperation engages only with the two aligned)."""
-    return {arm: aligned_master_rotation(TeleopMapping(R_camera_psm(scene, arm).T).R_psm_master,
+    return {arm: aligned_master_rotation(TeleopMapping(scene.T_camera_psm(arm)[:3, :3].T).R_psm_master,
                                          kinematics.forward(joints[arm])) for arm in PAIRS}
 
 
@@ -265,7 +258,7 @@ class EmulatedDvrk:
             name: PsmCanConfig(
                 backend="psm-can",
                 bus=CanBusConfig(interface="socketcand", host=host, port=port, channel=name, tcp_tune=True),
-                R_camera_psm=tuple(tuple(row) for row in (np.round(R_camera_psm(self.scene, arm), 12) + 0.0).tolist()),
+                R_camera_psm=tuple(tuple(row) for row in (np.round(self.scene.T_camera_psm(arm)[:3, :3], 12) + 0.0).tolist()),
             )
             for arm, (_, name) in PAIRS.items()
         }

@@ -12,6 +12,9 @@ from pydantic import ConfigDict, Field
 
 from harness.schema import FileModel
 
+#: where each tool tip waits when no task holds it (world frame, m): over the phantom, in view, clear of the other
+PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
+
 
 def pose(xyz: tuple[float, float, float], rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
     """A 4x4 pose from a translation and fixed-axis roll, pitch, yaw (rad)."""
@@ -56,3 +59,7 @@ class Scene(FileModel):
     @property
     def T_world_camera(self) -> np.ndarray:
         return pose(self.camera_xyz, self.camera_rpy)
+
+    def T_camera_psm(self, arm: int) -> np.ndarray:
+        """A PSM base in the endoscope's frame: what the camera-to-robot registration measures."""
+        return np.linalg.inv(self.T_world_camera) @ self.T_world_psm(arm)

@@ -16,14 +16,13 @@ from controller.alignment import aligned_master_rotation
 from controller.safety import SupervisorState
 from controller.teleop import R_CAMERA_MASTER
 from firmware_io.clock import SimulatedClock
-from harness.emulate import PARKED_TIPS, R_camera_psm
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
 from harness.emulators.can_link import ImpairedBus
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle, settle_forces
 from harness.lockstep.rig import aim_joints, hand_state
-from harness.scene import Scene
+from harness.scene import PARKED_TIPS, Scene
 
 PERIOD = 0.001
 _ids = itertools.count()
@@ -64,7 +63,7 @@ class LockStep:
             self.servers[arm] = server
             masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port)
             psms[name] = PsmCanConfig(backend="psm-can", bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
-                                      R_camera_psm=R_camera_psm(scene, arm).tolist())
+                                      R_camera_psm=scene.T_camera_psm(arm)[:3, :3].tolist())
         self.bench = BenchConfig(masters=masters, psms=psms)
 
         def wrap_bus(arm, bus):

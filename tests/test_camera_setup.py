@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from controller.camera_setup import read_calibration
+from controller.camera_setup import camera_from_file
 from firmware_io.endoscope import CameraModel
 from harness.cli import main
 from harness.vision_experiments import park_joints, view_joints
@@ -60,7 +60,7 @@ def calibrated(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_calibration_recovers_the_emulated_intrinsics(calibrated: Path) -> None:
-    model = read_calibration(calibrated)
+    model = camera_from_file(calibrated)
     assert (model.width, model.height) == (640, 480)
     assert model.K[0, 0] == pytest.approx(800.0, rel=0.01) and model.K[1, 1] == pytest.approx(800.0, rel=0.01)
     assert abs(model.K[0, 2] - 320.0) < 8.0 and abs(model.K[1, 2] - 240.0) < 8.0

@@ -27,7 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from controller.camera_setup import SetupError, calibrate, write_calibration
+    from controller.calibration_file import write_calibration
+    from controller.camera_setup import SetupError, calibrate
     from harness.atomic import atomic_path
     from harness.camera_setup_files import image_paths, read_image
     from harness.exit_status import BadInput
@@ -38,7 +39,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     except SetupError as error:
         raise BadInput(f"{args.images[0]}: {error}") from None
     with atomic_path(args.out) as partial:  # keeps the suffix, which picks FileStorage's format
-        write_calibration(partial, result)
+        write_calibration(partial, result.camera, rms_px=result.rms_px, views_used=result.views_used)
     K = result.camera.K
     print(f"{result.views_used} of {len(paths)} views used; reprojection rms {result.rms_px:.3f} px; "
           f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} cx {K[0, 2]:.1f} cy {K[1, 2]:.1f}; "
@@ -47,14 +48,14 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _register(args: argparse.Namespace) -> int:
-    from controller.camera_setup import SetupError, read_calibration, register_views
+    from controller.camera_setup import SetupError, camera_from_file, register_views
     from controller.registration import RegistrationError
     from harness.atomic import write_atomic
     from harness.camera_setup_files import read_poses, registration_yaml
     from harness.exit_status import BadInput
 
     try:
-        camera = read_calibration(args.calibration)
+        camera = camera_from_file(args.calibration)
     except SetupError as error:
         raise BadInput(str(error)) from None
     views = read_poses(args.poses)

@@ -42,7 +42,6 @@ from firmware_io.sigma7_frames import (
     FrameType,
     encode_frame,
 )
-from harness.emulate import R_camera_psm
 from harness.emulators.sigma7 import open_device_session, settle
 from harness.scene import Scene
 
@@ -229,7 +228,7 @@ class ControllerBed:
                 masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port, key_file=key_file)
                 psms[name] = PsmCanConfig(backend="psm-can",
                                           bus=CanBusConfig(interface="virtual", channel=channel, fd=True),
-                                          R_camera_psm=R_camera_psm(scene, arm).tolist())
+                                          R_camera_psm=scene.T_camera_psm(arm)[:3, :3].tolist())
             self.controller: Controller = build_controller(BenchConfig(masters=masters, psms=psms), self.clock,
                                                            self.stack)
             for master in self.masters.values():

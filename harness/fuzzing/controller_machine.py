@@ -37,12 +37,11 @@ from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence
 from controller.safety import SupervisorState
 from controller.surgeme import Surgeme
-from harness.emulate import PARKED_TIPS
 from harness.fuzzing.budget import budget
 from harness.fuzzing.controller_bed import ControllerBed, Hand, Surgemes
 from harness.fuzzing.setpoint_judge import PERIOD, ControllerFuzzReport, SetpointJudge
 from harness.lockstep.rig import aim_joints
-from harness.scene import Scene
+from harness.scene import PARKED_TIPS, Scene
 
 SCENE = Scene()
 TASK = CiacConfig(
