@@ -252,8 +252,8 @@ class EmulatedSigma7Server:
                 conn, _ = self._listener.accept()
             except (BlockingIOError, InterruptedError):
                 return
+            self.refused += 1  # counted before the peer can see the close
             conn.close()
-            self.refused += 1
 
     @property
     def bytes_sent(self) -> int:
