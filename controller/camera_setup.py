@@ -8,6 +8,9 @@ Calibration: the phantom's ChArUco board (controller.markers) held at a dozen or
 poses across the view; OpenCV's `CharucoDetector` finds its chessboard corners and
 `cv2.calibrateCamera` fits the pinhole model and the k1 k2 p1 p2 k3 distortion.
 
+Board: the suture pad's pose in the endoscope (`T_camera_task`, the bench's `task` section)
+from one image in which the tracker sees the ChArUco board.
+
 Registration: PSM1 held still at N poses with the keydot in view; each pose is an
 endoscope image and the PSM's measured joints. The tracker (controller.vision) gives the
 keydot in the camera, the kinematics give it in the PSM1 base, and
@@ -111,3 +114,11 @@ def register_views(views: Sequence[PoseView], camera: CameraModel) -> tuple[Regi
         raise SetupError(f"the keydot was seen in {len(seen)} of {len(views)} views; a registration needs 3 or more "
                          "(10 to 30 spread over the workspace are usual)")
     return register(seen, kinematic), len(views) - len(seen)
+
+
+def board_pose(image: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """T_camera_task of the suture pad in `image`: the tracker's ChArUco board pose."""
+    result = MarkerTracker(camera).process(Frame(image=image, timestamp=0.0, sequence=0), now=0.0)
+    if not result.board_seen:
+        raise SetupError(f"the ChArUco board is not seen in the image ({result.board.reason})")
+    return result.T_camera_task

@@ -1,6 +1,7 @@
 """The lab's endoscope setup through `ciac-harness camera`: a calibration from rendered
 ChArUco views recovers the emulated camera's intrinsics, a registration from rendered
-PSM1 poses and their joints recovers T_camera_psm1, and bad files are one line, exit 2."""
+PSM1 poses and their joints recovers T_camera_psm1, one image gives the pad's
+T_camera_task, and bad files are one line, exit 2."""
 from __future__ import annotations
 
 import json
@@ -81,6 +82,21 @@ def test_registration_recovers_T_camera_psm1(calibrated: Path, tmp_path: Path) -
     assert written["residual_rms_mm"] < 2.0 and written["views"] == 24
 
 
+def test_board_pose_is_the_pads_pose_in_the_camera(calibrated: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    import yaml
+
+    endoscope = EmulatedEndoscope(CAMERA, SCENE.T_world_camera, EndoscopeConfig(seed=4))
+    frame = endoscope.capture(0.0, ScenePoses.from_joints(SCENE, park_joints(SCENE), park_joints(SCENE))).frame
+    cv2.imwrite(str(tmp_path / "pad.png"), frame.image)
+    capsys.readouterr()
+    assert main(["camera", "board", str(tmp_path / "pad.png"), "--calibration", str(calibrated)]) == 0
+    T = np.array(yaml.safe_load(capsys.readouterr().out)["T_camera_task"])
+    truth = np.linalg.inv(SCENE.T_world_camera) @ SCENE.T_world_task
+    assert np.linalg.norm(T[:3, 3] - truth[:3, 3]) < 0.002
+    assert np.degrees(Rotation.from_matrix(truth[:3, :3].T @ T[:3, :3]).magnitude()) < 1.0
+
+
 def _one_line_error(capsys: pytest.CaptureFixture, argv: list[str], *expected: str) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
@@ -104,4 +120,6 @@ def test_bad_setup_input_is_one_line_and_writes_nothing(tmp_path: Path, calibrat
                     "keydot was seen in 0 of 1")
     _one_line_error(capsys, ["camera", "register", "--poses", str(poses), "--calibration", str(tmp_path / "none.yaml"),
                              "--out", str(out)], "none.yaml", "no such calibration file")
+    _one_line_error(capsys, ["camera", "board", str(blank), "--calibration", str(calibrated)], "blank.png",
+                    "board is not seen")
     assert not out.exists()

@@ -56,3 +56,43 @@ psms:
 teleop:
   scale: 0.3                    # tool motion per master motion (dVRK: 0.2 to 0.4)
   heartbeat_timeout: 0.1        # s without a PSM heartbeat before FAULT
+#
+# The paper's whole system (C-IAC with the endoscope and the online recogniser): uncomment
+# and fill in from your setup (docs/dry-run.md, "The paper's system in the lab").
+#
+# camera:
+#   source: 0                     # V4L2 device index; or a GStreamer pipeline / URL string
+#   api: v4l2                     # any | ffmpeg | gstreamer | v4l2
+#   rate_hz: 30.0
+#   width: 640
+#   height: 480
+#   calibration_file: endoscope-calibration.yaml   # ciac-harness camera calibrate
+#   T_camera_psm1:                # ciac-harness camera register
+#   - [0.707106781187, 0.0, 0.707106781187, 0.134350288425]
+#   - [0.0, -1.0, 0.0, 0.02]
+#   - [0.707106781187, 0.0, -0.707106781187, 0.164644660941]
+#   - [0.0, 0.0, 0.0, 1.0]
+# task:
+#   T_camera_task:                # ciac-harness camera board pad.png --calibration ...
+#   - [0.707106781187, 0.0, 0.707106781187, -0.02]
+#   - [0.0, -1.0, 0.0, 0.0]
+#   - [0.707106781187, 0.0, -0.707106781187, 0.2]
+#   - [0.0, 0.0, 0.0, 1.0]
+#   entry_points: [[0.065, -0.02, 0.0], [0.05, -0.02, 0.0], [0.035, -0.02, 0.0], [0.02, -0.02, 0.0]]
+#   positioning_height: 0.0169    # m, the tool tip's height with the needle's tip on the mark
+#   handoff_height: 0.02
+#   pull_height: 0.01
+#   throws: 4
+# ciac:
+#   confidence: beta
+#   lam_max: 0.8
+#   beta_window: 30
+#   L1: 100.0
+#   L2: 2.0
+#   lead: 0.05
+#   frame_timeout: 0.1
+# recognition:
+#   model: harness/models/suture-expert.srm
+#   ema_window: 10
+#   threshold: 0.8
+#   rate_hz: 20.0

@@ -3,6 +3,8 @@
 calibrate: ChArUco board images -> an OpenCV FileStorage calibration for the bench file's
 `camera.calibration_file`. register: a poses file (PSM1 held still, one image and its
 joints per pose) and that calibration -> `T_camera_psm1`, with the fit's residuals.
+board: one image of the suture pad -> its `T_camera_task`, printed as the YAML of the bench's
+`task` section.
 """
 from __future__ import annotations
 
@@ -24,6 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     reg.add_argument("--calibration", type=Path, required=True, help="calibration file from `camera calibrate`")
     reg.add_argument("--out", type=output_file, required=True, help="registration (YAML) to write")
     reg.set_defaults(func=_register)
+    board = actions.add_parser("board", help="T_camera_task: the suture pad's board in one endoscope image")
+    board.add_argument("image", type=Path, help="an endoscope image in which the whole board shows")
+    board.add_argument("--calibration", type=Path, required=True, help="calibration file from `camera calibrate`")
+    board.set_defaults(func=_board)
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -66,4 +72,20 @@ def _register(args: argparse.Namespace) -> int:
     write_atomic(args.out, registration_yaml(registration, len(views), missed).encode())
     print(f"keydot seen in {len(views) - missed} of {len(views)} views; residual rms "
           f"{registration.position_rms * 1e3:.3f} mm, {registration.rotation_rms * 57.29578:.3f} deg; wrote {args.out}")
+    return 0
+
+
+def _board(args: argparse.Namespace) -> int:
+    import yaml
+
+    from controller.camera_setup import SetupError, board_pose, camera_from_file
+    from harness.camera_setup_files import read_image
+    from harness.exit_status import BadInput
+
+    try:
+        T = board_pose(read_image(args.image), camera_from_file(args.calibration))
+    except SetupError as error:
+        raise BadInput(f"{args.image}: {error}") from None
+    rows = [[round(float(v), 12) for v in row] for row in T]
+    print(yaml.safe_dump({"T_camera_task": rows}, sort_keys=False, default_flow_style=None), end="")
     return 0
