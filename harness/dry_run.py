@@ -1,12 +1,20 @@
 """The dry run of `ciac-harness controller --bench FILE`: the production controller at 1 kHz on the monotonic clock.
 
-It builds the controller from a bench file exactly as the lab does (`controller.bench.
-build_controller`), runs `update(now, period)` every millisecond of a deadline loop
-(`harness.emulate.Pacer`, which counts overruns), prints the supervisors' transitions
-as they happen and a status line every second, and at the end the link statistics
-(frames accepted and rejected by reason, the oldest master state and PSM heartbeat
-seen), the controller's events and the `update()` median and p99. The arms are sent
-DISABLE on the way out, so they stop cleanly instead of by their watchdog.
+It builds the whole system a bench file describes exactly as the lab does
+(`controller.system.build_system`: teleoperation, and the endoscope, recogniser and
+C-IAC of its optional sections, their slow steps in WALL_CLOCK worker threads), runs
+`update(now, period)` every millisecond of a deadline loop (`harness.emulate.Pacer`,
+which counts overruns), prints the supervisors' transitions as they happen and a status
+line every second, and at the end the link statistics (frames accepted and rejected by
+reason, the oldest master state and PSM heartbeat seen), the controller's events, the
+suture's figures (`harness.dry_run_task`: throws, surgeme and throw times, lambda, the
+online accuracy against emulate's timeline) and the timing figures of issue 12. The
+arms are sent DISABLE on the way out, so they stop cleanly instead of by their watchdog.
+
+With a throw sequence (C-IAC's, or one the dry run runs on the recogniser's output for a
+traditional bench with recognition and task sections), the run ends when it reports the
+suture done. The loop runs with the garbage collector frozen after setup and disabled
+while it runs, collecting only when a second's status line is due (`quiet_gc`).
 
 A dry run that can no longer reach its devices stops rather than sitting in FAULT:
 when a master has sent no frame within `--master-deadline` s of the start, or every
@@ -14,20 +22,25 @@ link of an arm (its master and its PSM's heartbeat) has been silent for `LOST_AF
 s, the report names the lost devices. python-can's log (a failed recv comes with its
 traceback) is printed as one line each on stderr.
 
-Exit status (harness.exit_status): 0 when no arm ended in FAULT, 1 when one did, 2 for
-a bad flag, an invalid bench file or a device that could not be opened, 3 when a device
-was lost (or a link raised out of `update()`). SIGTERM ends the run like Ctrl-C.
+Exit status (harness.exit_status): 0 when no arm ended in FAULT (and, with a throw
+sequence, the suture is done), 1 when one did or the suture was not done when the run
+ended (--duration, Ctrl-C), 2 for a bad flag, an invalid bench file or a device that
+could not be opened, 3 when a device was lost (or a link raised out of `update()`).
+SIGTERM ends the run like Ctrl-C.
 `--live` streams what the controller sees to Foxglove (`harness.controller_view`).
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import logging
 import math
 import sys
 import threading
+import time
+from array import array
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import ExitStack, suppress
@@ -37,15 +50,16 @@ from time import perf_counter
 import can
 import numpy as np
 
-from controller.assembly import build_controller
 from controller.bench import PAIRS, BenchConfig, BenchError, load_bench
 from controller.device_registry import DeviceOpenError
 from controller.controller import Controller
+from controller.system import build_system
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.psm_bus import PsmNotReady
 from harness.atomic import write_atomic
 from harness.controller_view import ControllerView
 from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE
+from harness.dry_run_task import TaskWatch, load_timeline
 from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
 from harness.exit_status import BadInput, ExitStatus
 from harness.live import LiveView, live_view
@@ -124,14 +138,17 @@ class DryRun:
     def __init__(self, controller: Controller, clock: Clock, period: float = PERIOD,
                  say: Callable[[str], None] = print, master_deadline: float = MASTER_DEADLINE,
                  lost_after: float = LOST_AFTER, addresses: Mapping[str, str] | None = None,
-                 view: ControllerView | None = None) -> None:
+                 view: ControllerView | None = None, task: TaskWatch | None = None) -> None:
         self.controller, self.clock, self.period, self.say = controller, clock, period, say
         self.view = view  # a live view of what the controller sees
+        self.task = task  # the suture followed: the run ends when its throw sequence is done
         self.master_deadline, self.lost_after = master_deadline, lost_after
         self.addresses = dict(addresses or {})
-        self.update_s: list[float] = []
+        self.update_s = array("d")  # 8 bytes a tick, no float object kept
         self.stop = threading.Event()
         self.stopped_by: str | None = None
+        self.suture_done_at: float | None = None
+        self.collect: Callable[[], None] | None = None  # garbage collection at the status line (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
         arms = controller.links
@@ -152,6 +169,13 @@ class DryRun:
         self.update_s.append(perf_counter() - start)
         if self.view is not None:
             self.view.after_update(now)
+        task = self.task
+        if task is not None:
+            task.tick(now)
+            if task.done and self.suture_done_at is None:
+                self.suture_done_at = now
+                self.say(f"{now:9.3f} s  the throw sequence reports the suture done")
+                self.stop.set()
         self._watch(now)
         self._check_links(now)
 
@@ -215,9 +239,13 @@ class DryRun:
         self._seen_events = len(self.controller.events)
         if now >= self._next_status:
             self._next_status += STATUS_EVERY
+            if self.collect is not None:
+                self.collect()
+            task = "" if self.task is None else "  " + self.task.status()
             self.say(f"{now:9.3f} s  " + "  ".join(
                 f"PSM{arm} {link.supervisor.state.value} (master {_ms(link.master.age())} ms, "
-                f"heartbeat {_ms(link.psm.heartbeat_age())} ms)" for arm, link in self.controller.links.items()))
+                f"heartbeat {_ms(link.psm.heartbeat_age())} ms)" for arm, link in self.controller.links.items())
+                + task)
 
     def figures(self) -> dict:
         arms = {}
@@ -237,7 +265,7 @@ class DryRun:
                         "heartbeat_age_ms": _ms(psm.heartbeat_age()),
                         "max_heartbeat_age_ms": _ms(self.max_heartbeat_age[arm])},
             }
-        times = np.array(self.update_s or [0.0]) * 1e6
+        times = (np.frombuffer(self.update_s, dtype=float) if len(self.update_s) else np.zeros(1)) * 1e6
         return {
             "stopped_by": self.stopped_by,
             "lost": self.lost,
@@ -249,6 +277,49 @@ class DryRun:
             "update_median_us": float(np.median(times)), "update_p99_us": float(np.percentile(times, 99)),
             "update_max_us": float(times.max()),
         }
+
+
+def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dict:
+    """The real-time keys of issue 12, point 4 (`update_us` from `DryRun.figures`)."""
+    vision, recognition = controller.vision, controller.recognition
+    latency = vision.counters.latency if vision is not None and vision.counters.latency else None
+    return {
+        "ticks": pacer.ticks,
+        "overrun_fraction": pacer.overruns / pacer.ticks if pacer.ticks else None,
+        "update_p50_us": update_us["update_median_us"], "update_p99_us": update_us["update_p99_us"],
+        "update_max_us": update_us["update_max_us"],
+        "vision_frames_received": None if vision is None else vision.counters.received,
+        "vision_frames_processed": None if vision is None else vision.counters.processed,
+        "vision_frames_dropped": None if vision is None else vision.counters.dropped,
+        "vision_latency_p99_ms": None if latency is None else float(np.percentile(latency, 99) * 1e3),
+        "recognition_steps": None if recognition is None else recognition.counters.steps,
+        "recognition_steps_missed": None if recognition is None else recognition.counters.missed,
+    }
+
+
+TIMING_KEYS = ("ticks", "overrun_fraction", "update_p50_us", "update_p99_us", "update_max_us",
+               "vision_frames_received", "vision_frames_processed", "vision_latency_p99_ms",
+               "recognition_steps", "recognition_steps_missed")
+
+
+def _task_report(figures: dict) -> list[str]:
+    lines = []
+    if figures.get("throw_sequence") is not None:
+        done = "the suture done" if figures["suture_done"] else "the suture not done"
+        lines.append(f"throws completed: {figures['throws_completed']} ({done}; the {figures['throw_sequence']}'s "
+                     f"throw sequence); per throw s: " + ", ".join(
+                         f"{t['throw']}: {t['seconds']:.1f}" if t["seconds"] is not None else f"{t['throw']}: -"
+                         for t in figures["throw_times_s"]))
+        lines.append("per surgeme s: " + (", ".join(f"{k} {v:.1f}" for k, v in figures["surgeme_times_s"].items()) or "-"))
+    lam = figures.get("lambda")
+    if lam is not None and lam["ticks"]:
+        lines.append(f"lambda mean {lam['mean']:.3f}, at floor {lam['at_floor']:.3f}; per axis mean "
+                     f"{[round(v, 3) for v in lam['axis_mean']]}, at floor {[round(v, 3) for v in lam['axis_at_floor']]}")
+    if figures.get("online_accuracy") is not None:
+        lines.append(f"online accuracy {figures['online_accuracy']:.3f} over {figures['online_accuracy_scored_s']:.1f} s")
+    lines.append("  ".join(f"{key} {figures[key]:.4g}" if isinstance(figures[key], float) else f"{key} {figures[key]}"
+                           for key in TIMING_KEYS))
+    return lines
 
 
 def _report(figures: dict) -> str:
@@ -265,6 +336,7 @@ def _report(figures: dict) -> str:
                  f"(lateness p99 {figures['late_p99_us']:.0f} us, max {figures['late_max_us']:.0f} us)")
     if figures["controller_events"]:
         lines.append(f"controller events: {figures['controller_events']}")
+    lines += _task_report(figures)
     if figures["lost"]:
         lines.append(f"lost: {', '.join(figures['lost'])}")
     return "\n".join(lines)
@@ -278,30 +350,61 @@ def main(args: argparse.Namespace) -> int:
         bench = load_bench(path)
     except (FileNotFoundError, BenchError) as error:
         raise BadInput(str(error)) from None
+    if args.timeline is not None:
+        load_timeline(args.timeline)  # read again at the end: emulate keeps it up to date
     with can_log_on_one_line(), live_view(args.live, budget=None) as live:
         return _run(args, path, bench, live)
 
 
+def timeline_path(args: argparse.Namespace, bench: Path) -> Path | None:
+    """--timeline, or emulate's default beside the bench file (NAME.timeline.json) if it is there."""
+    if args.timeline is not None:
+        return args.timeline
+    beside = bench.with_name(bench.stem + ".timeline.json")
+    return beside if beside.exists() else None
+
+
+@contextlib.contextmanager
+def quiet_gc() -> Iterator[Callable[[], None]]:
+    """No automatic garbage collection inside the block: what setup built is frozen out of the
+    collector's sight (`gc.freeze`), and the loop calls the yielded `collect` at a moment it
+    chooses (a young-generation pass, a few hundred us at most). Restored on the way out."""
+    enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield lambda: gc.collect(0)
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
+
+
 def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveView | None = None) -> int:
     clock = MonotonicClock()
+    clock_origin = time.monotonic() - clock.now()  # the controller's time 0 on the host's monotonic clock
     with ExitStack() as resources:
         try:
-            controller = build_controller(bench, clock, resources)
+            controller = build_system(bench, clock, resources)
         except DeviceOpenError as error:
             print(f"ciac-harness controller: could not open {error}")
             return ExitStatus.BAD_INPUT
+        except BenchError as error:
+            raise BadInput(f"{path}: {error}") from None
         print(f"controller on bench {bench.name!r} ({path}): " + ", ".join(
             f"PSM{arm} <- {master.describe()}, bus {psm.describe()}" for arm, master, psm in bench.arms()), flush=True)
         addresses = {}
         for arm, master, psm in bench.arms():
             master_name, psm_name = device_names(arm)
             addresses |= {master_name: master.describe(), psm_name: psm.describe()}
+        task = TaskWatch(controller, bench)
         run = DryRun(controller, clock, PERIOD, master_deadline=args.master_deadline, addresses=addresses,
-                     view=ControllerView(controller, live) if live is not None else None)
+                     view=ControllerView(controller, live) if live is not None else None, task=task)
         pacer = Pacer(clock, PERIOD)
         raised = None
         try:
-            with interrupt_on_sigterm():
+            with interrupt_on_sigterm(), quiet_gc() as collect:
+                run.collect = collect
                 pacer.run(run.tick, duration=args.duration, stop=run.stop)
         except KeyboardInterrupt:
             print("interrupted")
@@ -313,12 +416,18 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         for link in controller.links.values():
             with suppress(can.CanError, OSError):
                 link.psm.disable()
-        figures = {"bench": str(path), "duration_s": round(clock.now(), 3),
-                   **pacer.figures(), **run.figures(), "stopped_by": stopped_by}
+        end = clock.now()
+        timeline_file = timeline_path(args, path)
+        timeline = load_timeline(timeline_file) if timeline_file is not None else None
+        device_figures = run.figures()
+        figures = {"bench": str(path), "duration_s": round(end, 3), "timeline": None if timeline_file is None
+                   else str(timeline_file), **pacer.figures(), **device_figures, "stopped_by": stopped_by,
+                   **task.figures(end, timeline, clock_origin), **timing_figures(pacer, controller, device_figures)}
     print(_report(figures))
     if args.json:
         write_atomic(args.json, json.dumps(figures, indent=2).encode())
     if stopped_by is not None:
         return ExitStatus.DEVICE_LOST
     faulted = any(arm["supervisor"] == "FAULT" for arm in figures["arms"].values())
-    return ExitStatus.FAILED if faulted else ExitStatus.DONE
+    unfinished = task.throws is not None and not task.done
+    return ExitStatus.FAILED if faulted or unfinished else ExitStatus.DONE

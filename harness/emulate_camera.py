@@ -7,6 +7,11 @@ with OpenCV (`FaultyEndoscope` around `EmulatedEndoscope`, the needle drawn by
 `NeedleView`), JPEG-encodes it and publishes it on an `MjpegServer` on 127.0.0.1. If the
 camera thread is still busy when the next snapshot comes, the newer one replaces the
 waiting one (counted in `superseded`): a late camera drops frames, it never queues them.
+
+`occlude("full")` covers the whole view from the next rendered frame on (no marker can be
+seen) until `occlude("off")`: the runtime switch that `emulate --scenario` serves at
+`/occlusion` on the MJPEG server, so a test or an experimenter can hide the markers
+whenever it wants, beside the scenario's own timed occlusion schedule.
 """
 from __future__ import annotations
 
@@ -19,7 +24,7 @@ import numpy as np
 
 from firmware_io.endoscope import CameraModel
 from harness.emulators.endoscope import EmulatedEndoscope, ScenePoses
-from harness.emulators.endoscope_faults import FaultyEndoscope
+from harness.emulators.endoscope_faults import FaultyEndoscope, ImagePolygon
 from harness.emulators.mjpeg import MjpegServer
 from harness.scenarios import Scenario
 from harness.suture.needle_view import NeedleView
@@ -54,6 +59,16 @@ def scenario_endoscope(scenario: Scenario, seed: int) -> tuple[CameraModel, Faul
     return model, FaultyEndoscope(EmulatedEndoscope(model, scenario.scene.T_world_camera, config), settings.faults)
 
 
+#: what `EndoscopeStream.occlude` takes: the whole view covered, or nothing added
+OCCLUSIONS = ("full", "off")
+
+
+def full_view_cover(camera: CameraModel) -> ImagePolygon:
+    """A polygon in front of everything, a pixel beyond every edge of the image."""
+    w, h = camera.width, camera.height
+    return ImagePolygon(points=[(-1.0, -1.0), (w + 1.0, -1.0), (w + 1.0, h + 1.0), (-1.0, h + 1.0)])
+
+
 class EndoscopeStream:
     """Renders offered snapshots in its own thread and publishes them on `server`."""
 
@@ -61,6 +76,8 @@ class EndoscopeStream:
         self.endoscope, self.server = endoscope, server
         self._arc = NeedleArc()
         self._scene = (NeedleView(self._arc),)
+        self._covered = (*self._scene, full_view_cover(endoscope.inner.camera))
+        self.occluded = False
         self._condition = threading.Condition()
         self._pending: Snapshot | None = None
         self._closed = False
@@ -76,6 +93,12 @@ class EndoscopeStream:
 
     def start(self) -> None:
         self._thread.start()
+
+    def occlude(self, mode: str) -> None:
+        """`full`: every frame rendered from now on shows nothing but the cover; `off`: the scene again."""
+        if mode not in OCCLUSIONS:
+            raise ValueError(f"occlusion: expected one of {list(OCCLUSIONS)}, got {mode!r}")
+        self.occluded = mode == "full"
 
     def offer(self, snapshot: Snapshot) -> None:
         """From the stepping thread: the frame due now (replaces one not yet rendered)."""
@@ -95,7 +118,8 @@ class EndoscopeStream:
                 snapshot, self._pending = self._pending, None
             self._arc.body = snapshot.needle_body
             start = time.perf_counter()
-            rendered = self.endoscope.capture(snapshot.time, snapshot.poses, self._scene)
+            rendered = self.endoscope.capture(snapshot.time, snapshot.poses,
+                                              self._covered if self.occluded else self._scene)
             rendered_at = time.perf_counter()
             self.render_s.append(rendered_at - start)
             if rendered.frame is None:  # a feed fault dropped it: nothing goes out

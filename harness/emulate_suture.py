@@ -16,6 +16,8 @@ aligns). Before that the hands hold still and the scene is shown as at time 0. T
 occlusion schedule and feed faults of the scenario are timed on this clock, and so is
 the ground-truth surgeme timeline (`timeline()`), which also gives the start on the
 host's monotonic and Unix clocks, so that another process can line its own times up.
+The MJPEG server also answers `POST /occlusion` (full | off): the whole view covered
+until switched off (`EndoscopeStream.occlude`), for the two-process dry-run test.
 When the operator has finished, the hands hold still `LINGER` s more and `done` is set.
 This module reads the wall clock (to stamp the start), as `harness.emulate` does.
 """
@@ -105,7 +107,8 @@ class WallClockSuture:
         with the scenario's teleoperation settings. OSError (a port in use) after closing what had started."""
         bench = self.dvrk.start()
         try:
-            self.camera = EndoscopeStream(self._endoscope, MjpegServer(port=self._camera_port))
+            server = MjpegServer(port=self._camera_port, controls={"occlusion": self._occlude})
+            self.camera = EndoscopeStream(self._endoscope, server)
         except OSError:
             self.dvrk.close()
             raise
@@ -116,6 +119,12 @@ class WallClockSuture:
         return bench.model_copy(update={
             "name": self.scenario.name, "masters": masters,
             "teleop": TeleopSettings(scale=settings.scale, heartbeat_timeout=settings.heartbeat_timeout)})
+
+    def _occlude(self, mode: str) -> None:
+        """The MJPEG server's `/occlusion` switch (full | off): see `EndoscopeStream.occlude`."""
+        if self.camera is None:
+            raise ValueError("occlusion: the endoscope is not streaming yet")
+        self.camera.occlude(mode)
 
     @property
     def started(self) -> bool:

@@ -1,5 +1,6 @@
 """`ciac-harness controller --bench FILE`: the production controller at 1 kHz against the devices
-of a bench file (the dry run, `harness.dry_run`, imported when the command runs)."""
+of a bench file, with the camera, recogniser and C-IAC its sections describe (the dry run,
+`harness.dry_run`, imported when the command runs)."""
 from __future__ import annotations
 
 import argparse
@@ -15,6 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--master-deadline", type=float, default=MASTER_DEADLINE,
                         help=f"seconds within which every master must send its first frame (default {MASTER_DEADLINE:g})")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
+    parser.add_argument("--timeline", type=Path, default=None, metavar="FILE",
+                        help="emulate's ground-truth surgeme timeline, to score the online accuracy against "
+                             "(default: BENCH.timeline.json beside the bench file, if it is there)")
     parser.add_argument("--live", type=int, nargs="?", const=DEFAULT_PORT, default=None, metavar="PORT",
                         help=f"stream what the controller sees to Foxglove on ws://127.0.0.1:PORT (default {DEFAULT_PORT})")
     parser.set_defaults(func=main)

@@ -7,10 +7,16 @@ form (one JPEG per part, with Content-Type and Content-Length headers), which
 OpenCV's FFMPEG backend reads. Each client gets the newest published frame when it is
 ready for one: a slow client skips frames instead of queueing them, as a camera does.
 The server binds 127.0.0.1 only.
+
+`controls` adds switches beside the stream, for tests and experimenters on the same host:
+`POST /NAME` with the value as its body (or `GET /NAME?VALUE`) calls `controls[NAME](VALUE)`;
+a value the switch refuses (ValueError) answers 400 with the reason, a name not in
+`controls` 404. `emulate --scenario` offers `occlusion` (full | off).
 """
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable, Mapping
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
@@ -33,12 +39,14 @@ class _Stream:
 class MjpegServer:
     """Serves published BGR images at http://127.0.0.1:<port>/stream.mjpg."""
 
-    def __init__(self, port: int = 0, quality: int = 90, host: str = LOOPBACK) -> None:
+    def __init__(self, port: int = 0, quality: int = 90, host: str = LOOPBACK,
+                 controls: Mapping[str, Callable[[str], None]] | None = None) -> None:
         if host != LOOPBACK:
             raise ValueError(f"the endoscope stream serves loopback only ({LOOPBACK}), not {host!r}")
         if not 1 <= quality <= 100:
             raise ValueError(f"JPEG quality must be 1..100, got {quality}")
         self.quality = quality
+        self.controls = dict(controls or {})
         self._stream = _Stream()
         self.clients_served = 0
         self._httpd = ThreadingHTTPServer((host, port), self._handler())
@@ -49,6 +57,10 @@ class MjpegServer:
     @property
     def url(self) -> str:
         return f"http://{LOOPBACK}:{self._httpd.server_address[1]}/stream.mjpg"
+
+    def control_url(self, name: str) -> str:
+        """Where the switch `name` of `controls` answers."""
+        return f"http://{LOOPBACK}:{self._httpd.server_address[1]}/{name}"
 
     def publish(self, image: np.ndarray) -> None:
         """Encode `image` (H x W x 3 uint8 BGR) once and offer it to every client."""
@@ -77,9 +89,32 @@ class MjpegServer:
         server, stream = self, self._stream
 
         class Handler(BaseHTTPRequestHandler):
+            def _control(self, value: str) -> None:
+                name = self.path.split("?")[0].strip("/")
+                switch = server.controls.get(name)
+                if switch is None:
+                    self.send_error(404, f"the stream is at /stream.mjpg, the switches at {sorted(server.controls)}")
+                    return
+                try:
+                    switch(value.strip())
+                except ValueError as error:
+                    self.send_error(400, str(error))
+                    return
+                body = f"{name} {value.strip()}\n".encode()
+                self.send_response(200)
+                self.send_header("Content-Type", "text/plain")
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def do_POST(self) -> None:  # noqa: N802
+                length = int(self.headers.get("Content-Length") or 0)
+                self._control(self.rfile.read(min(length, 64)).decode("ascii", "replace"))
+
             def do_GET(self) -> None:  # noqa: N802 (http.server's name)
-                if self.path.split("?")[0] != "/stream.mjpg":
-                    self.send_error(404, "the stream is at /stream.mjpg")
+                path, _, query = self.path.partition("?")
+                if path != "/stream.mjpg":
+                    self._control(query)
                     return
                 self.send_response(200)
                 self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
