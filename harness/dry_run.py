@@ -14,7 +14,8 @@ arms are sent DISABLE on the way out, so they stop cleanly instead of by their w
 With a throw sequence (C-IAC's, or one the dry run runs on the recogniser's output for a
 traditional bench with recognition and task sections), the run ends when it reports the
 suture done. The loop runs with the garbage collector frozen after setup and disabled
-while it runs, collecting only when a second's status line is due (`quiet_gc`).
+while it runs, collecting only when a second's status line is due (`quiet_gc`), and with
+`--realtime P` the loop's thread runs at SCHED_FIFO P, the workers at P - 1 (`Realtime`).
 
 A dry run that can no longer reach its devices stops rather than sitting in FAULT:
 when a master has sent no frame within `--master-deadline` s of the start, or every
@@ -37,6 +38,7 @@ import gc
 import json
 import logging
 import math
+import os
 import sys
 import threading
 import time
@@ -148,11 +150,13 @@ class DryRun:
         self.stop = threading.Event()
         self.stopped_by: str | None = None
         self.suture_done_at: float | None = None
-        self.collect: Callable[[], None] | None = None  # garbage collection at the status line (quiet_gc)
+        self.at_status: Callable[[], None] | None = None  # the loop's housekeeping: a garbage collection (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
         arms = controller.links
-        self._ages = {name: math.inf for arm in arms for name in device_names(arm)}
+        self._links = list(arms.items())  # iterated every tick: no view or dict built
+        self._ages = {arm: [math.inf, math.inf] for arm in arms}  # the master's and the PSM heartbeat's last age
+        self._masters_heard = False
         self.quiet_ticks = dict.fromkeys(arms, 0)  # ticks since any link of the arm was last heard
         self._seen_safety = dict.fromkeys(arms, 0)
         self._seen_events = 0
@@ -180,32 +184,42 @@ class DryRun:
         self._check_links(now)
 
     def _check_links(self, now: float) -> None:
-        """Stop the run once a master never spoke by its deadline or an arm's links are all silent."""
+        """Stop the run once a master never spoke by its deadline or an arm's links are all silent.
+
+        A quiet tick builds nothing (no dict, list or slice): the 1 kHz loop's budget."""
         if self._started is None:
             self._started = now
         running = now - self._started
-        silence = {}
-        for arm, link in self.controller.links.items():
-            master, psm = device_names(arm)
-            ages = {master: link.master.age(), psm: link.psm.heartbeat_age()}
-            if any(age < self._ages[name] for name, age in ages.items()):  # a fresh frame resets an age
+        lost_after, gone = self.lost_after, False
+        for arm, link in self._links:
+            master_age, psm_age = link.master.age(), link.psm.heartbeat_age()
+            ages = self._ages[arm]
+            if master_age < ages[0] or psm_age < ages[1]:  # a fresh frame resets an age
                 self.quiet_ticks[arm] = 0
             else:
                 self.quiet_ticks[arm] += 1
-            self._ages.update(ages)
-            silence.update({name: min(age, running) for name, age in ages.items()})
-        if running >= self.master_deadline:
-            mute = [device_names(arm)[0] for arm, link in self.controller.links.items() if link.master.latest is None]
+            ages[0], ages[1] = master_age, psm_age
+            gone = gone or (min(master_age, running) >= lost_after and min(psm_age, running) >= lost_after)
+        if running >= self.master_deadline and not self._masters_heard:
+            mute = [device_names(arm)[0] for arm, link in self._links if link.master.latest is None]
+            self._masters_heard = not mute
             if mute:
                 self._lose(mute, f"no master frames for {self.master_deadline:g} s from {self._where(mute)}")
                 return
-        gone = [arm for arm in self.controller.links
-                if all(silence[name] >= self.lost_after for name in device_names(arm))]
         if gone:
-            closed = {device_names(arm)[0] for arm, link in self.controller.links.items() if not link.master.connected}
-            lost = [name for name, quiet in silence.items() if quiet >= self.lost_after or name in closed]
-            arms = " and ".join(f"PSM{arm}" for arm in gone)
-            self._lose(lost, f"every link of {arms} silent for {self.lost_after:g} s; lost {self._where(lost)}")
+            self._lose_silent(running)
+
+    def _lose_silent(self, running: float) -> None:
+        """Every link of an arm silent for `lost_after`: name the arms and every device lost."""
+        silence = {}
+        for arm, link in self._links:
+            master, psm = device_names(arm)
+            silence[master], silence[psm] = min(link.master.age(), running), min(link.psm.heartbeat_age(), running)
+        gone = [arm for arm, _ in self._links if all(silence[name] >= self.lost_after for name in device_names(arm))]
+        closed = {device_names(arm)[0] for arm, link in self._links if not link.master.connected}
+        lost = [name for name, quiet in silence.items() if quiet >= self.lost_after or name in closed]
+        arms = " and ".join(f"PSM{arm}" for arm in gone)
+        self._lose(lost, f"every link of {arms} silent for {self.lost_after:g} s; lost {self._where(lost)}")
 
     def _where(self, names: list[str]) -> str:
         return ", ".join(f"{name} ({self.addresses[name]})" if name in self.addresses else name for name in names)
@@ -215,32 +229,42 @@ class DryRun:
         self.stop.set()
 
     def _watch(self, now: float) -> None:
-        for arm, link in self.controller.links.items():
+        """Print new transitions and first events, keep the oldest ages seen; nothing is built
+        unless a transition or an event came."""
+        for arm, link in self._links:
             events = link.supervisor.events
-            for event in events[self._seen_safety[arm]:]:
-                self.say(f"{event.time:9.3f} s  PSM{arm} -> {event.state.value}: {event.reason}")
-            self._seen_safety[arm] = len(events)
-            if link.master.latest is not None:
-                self.max_master_age[arm] = max(self.max_master_age[arm], link.master.age())
-            if link.psm.robot_state is not None:
-                self.max_heartbeat_age[arm] = max(self.max_heartbeat_age[arm], link.psm.heartbeat_age())
+            if len(events) > self._seen_safety[arm]:
+                for event in events[self._seen_safety[arm]:]:
+                    self.say(f"{event.time:9.3f} s  PSM{arm} -> {event.state.value}: {event.reason}")
+                self._seen_safety[arm] = len(events)
+            master, psm = link.master, link.psm
+            if master.latest is not None:
+                age = master.age()
+                if age > self.max_master_age[arm]:
+                    self.max_master_age[arm] = age
+            if psm.robot_state is not None:
+                age = psm.heartbeat_age()
+                if age > self.max_heartbeat_age[arm]:
+                    self.max_heartbeat_age[arm] = age
             try:
-                stamp = link.psm.measured_js().timestamp
+                stamp = psm.measured_js().timestamp
             except PsmNotReady:
                 continue
             if stamp != self._last_state_time[arm]:
                 self.fresh_state_ticks[arm] += 1
                 self._last_state_time[arm] = stamp
-        for event in self.controller.events[self._seen_events:]:
-            key = f"{_who(event.arm)} {event.kind}"
-            if not self.event_counts[key]:
-                self.say(f"{event.time:9.3f} s  {key}: {event.detail} (further ones counted)")
-            self.event_counts[key] += 1
-        self._seen_events = len(self.controller.events)
+        events = self.controller.events
+        if len(events) > self._seen_events:
+            for event in events[self._seen_events:]:
+                key = f"{_who(event.arm)} {event.kind}"
+                if not self.event_counts[key]:
+                    self.say(f"{event.time:9.3f} s  {key}: {event.detail} (further ones counted)")
+                self.event_counts[key] += 1
+            self._seen_events = len(events)
         if now >= self._next_status:
-            self._next_status += STATUS_EVERY
-            if self.collect is not None:
-                self.collect()
+            self._next_status = max(self._next_status + STATUS_EVERY, now)  # no burst after a stall
+            if self.at_status is not None:
+                self.at_status()
             task = "" if self.task is None else "  " + self.task.status()
             self.say(f"{now:9.3f} s  " + "  ".join(
                 f"PSM{arm} {link.supervisor.state.value} (master {_ms(link.master.age())} ms, "
@@ -277,6 +301,31 @@ class DryRun:
             "update_median_us": float(np.median(times)), "update_p99_us": float(np.percentile(times, 99)),
             "update_max_us": float(times.max()),
         }
+
+
+#: s at most spent reading what the devices sent while the system was being built
+CATCH_UP_FOR = 5.0
+#: a round of polls this quick (s) has nothing left over from the setup
+CAUGHT_UP = 2e-4
+
+
+def catch_up(controller: Controller, clock: Clock, most: float = CATCH_UP_FOR) -> float:
+    """Read, before the first tick, what the devices streamed while the system was built.
+
+    The masters stream at 1 kHz and the PSMs report from the moment their links open, but
+    the camera, the model and torch take seconds to load after that: a first `update()`
+    that decoded those seconds of backlog took over a second (the PSMs' watchdog faulted
+    both arms). Polling every link until a round is quick costs the same once, before any
+    deadline. Returns the seconds spent."""
+    start = clock.now()
+    while clock.now() - start < most:
+        round_start = perf_counter()
+        for link in controller.links.values():
+            link.master.poll()
+            link.psm.poll()
+        if perf_counter() - round_start < CAUGHT_UP:
+            break
+    return clock.now() - start
 
 
 def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dict:
@@ -345,6 +394,8 @@ def _report(figures: dict) -> str:
 def main(args: argparse.Namespace) -> int:
     check_seconds("--duration", args.duration, MAX_DURATION)
     check_seconds("--master-deadline", args.master_deadline, MAX_MASTER_DEADLINE)
+    if args.realtime is not None and not 2 <= args.realtime <= MAX_PRIORITY:
+        raise BadInput(f"--realtime: expected a SCHED_FIFO priority from 2 to {MAX_PRIORITY}, got {args.realtime}")
     try:
         path = bench_path(args.bench)
         bench = load_bench(path)
@@ -362,6 +413,46 @@ def timeline_path(args: argparse.Namespace, bench: Path) -> Path | None:
         return args.timeline
     beside = bench.with_name(bench.stem + ".timeline.json")
     return beside if beside.exists() else None
+
+
+MAX_PRIORITY = 99
+
+
+class Realtime:
+    """The 1 kHz loop's thread at SCHED_FIFO `priority`, every other thread of the process
+    (marker tracking, the forward pass, the camera's reader) at `priority - 1`: the tick
+    preempts them, and they preempt the host's ordinary work, so their results stay fresh
+    enough for the camera watch. They stay real-time because of the GIL: a worker at normal
+    priority preempted while it holds the GIL stalls the tick (measured: a 100 ms lateness,
+    vision results 205 ms late at p99). A thread starts with its creator's policy, so
+    `demote()` (called at each status line) moves the threads started since. Linux only,
+    root or CAP_SYS_NICE; BadInput when the OS refuses."""
+
+    def __init__(self, priority: int) -> None:
+        self.priority = priority
+        self._demoted: set[int] = set()
+
+    def __enter__(self) -> "Realtime":
+        self._before = os.sched_getscheduler(0), os.sched_getparam(0)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        except (AttributeError, OSError) as error:
+            raise BadInput(f"--realtime {self.priority}: the OS refused SCHED_FIFO ({error}); it needs Linux and "
+                           "root or CAP_SYS_NICE (chrt -f works as a check)") from None
+        self._main = threading.get_native_id()
+        self.demote()
+        return self
+
+    def demote(self) -> None:
+        for thread in threading.enumerate():
+            tid = thread.native_id
+            if tid is not None and tid != self._main and tid not in self._demoted:
+                with suppress(OSError):  # a thread that ended meanwhile
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority - 1))
+                self._demoted.add(tid)
+
+    def __exit__(self, *exc: object) -> None:
+        os.sched_setscheduler(0, *self._before)
 
 
 @contextlib.contextmanager
@@ -397,14 +488,23 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         for arm, master, psm in bench.arms():
             master_name, psm_name = device_names(arm)
             addresses |= {master_name: master.describe(), psm_name: psm.describe()}
+        priority = resources.enter_context(Realtime(args.realtime)) if args.realtime is not None else None
+        caught_up = catch_up(controller, clock)
+        print(f"read the devices' backlog of the setup in {caught_up:.2f} s", flush=True)
         task = TaskWatch(controller, bench)
-        run = DryRun(controller, clock, PERIOD, master_deadline=args.master_deadline, addresses=addresses,
+        run = DryRun(controller, clock, PERIOD, say=lambda text: print(text, flush=True),
+                     master_deadline=args.master_deadline, addresses=addresses,
                      view=ControllerView(controller, live) if live is not None else None, task=task)
         pacer = Pacer(clock, PERIOD)
         raised = None
         try:
             with interrupt_on_sigterm(), quiet_gc() as collect:
-                run.collect = collect
+                def quiet_moment() -> None:
+                    collect()
+                    if priority is not None:
+                        priority.demote()
+
+                run.at_status = quiet_moment
                 pacer.run(run.tick, duration=args.duration, stop=run.stop)
         except KeyboardInterrupt:
             print("interrupted")

@@ -19,6 +19,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--timeline", type=Path, default=None, metavar="FILE",
                         help="emulate's ground-truth surgeme timeline, to score the online accuracy against "
                              "(default: BENCH.timeline.json beside the bench file, if it is there)")
+    parser.add_argument("--realtime", type=int, default=None, metavar="PRIORITY",
+                        help="run the 1 kHz loop at SCHED_FIFO PRIORITY (2-99; Linux, root or CAP_SYS_NICE); "
+                             "its worker threads at PRIORITY - 1")
     parser.add_argument("--live", type=int, nargs="?", const=DEFAULT_PORT, default=None, metavar="PORT",
                         help=f"stream what the controller sees to Foxglove on ws://127.0.0.1:PORT (default {DEFAULT_PORT})")
     parser.set_defaults(func=main)
