@@ -100,6 +100,10 @@ class EndoscopeStream:
             raise ValueError(f"occlusion: expected one of {list(OCCLUSIONS)}, got {mode!r}")
         self.occluded = mode == "full"
 
+    def scene(self) -> tuple:
+        """What the next frame draws over the instruments: the needle, and the cover if occluded."""
+        return self._covered if self.occluded else self._scene
+
     def offer(self, snapshot: Snapshot) -> None:
         """From the stepping thread: the frame due now (replaces one not yet rendered)."""
         with self._condition:
@@ -118,8 +122,7 @@ class EndoscopeStream:
                 snapshot, self._pending = self._pending, None
             self._arc.body = snapshot.needle_body
             start = time.perf_counter()
-            rendered = self.endoscope.capture(snapshot.time, snapshot.poses,
-                                              self._covered if self.occluded else self._scene)
+            rendered = self.endoscope.capture(snapshot.time, snapshot.poses, self.scene())
             rendered_at = time.perf_counter()
             self.render_s.append(rendered_at - start)
             if rendered.frame is None:  # a feed fault dropped it: nothing goes out
