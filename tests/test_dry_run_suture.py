@@ -88,7 +88,7 @@ class Lines:
                 break
             self.all.append(line)
             match = STATUS.search(line)
-            if match and predicate(float(match["lam"]), match["surgeme"]):
+            if match and predicate(float(match["lam"]), match["surgeme"], line):
                 return match
         said = "".join([line for line in self.all if "->" in line or "further ones" in line][:20] + self.all[-5:])
         pytest.fail(f"no status line with {what} within {deadline:g} s; the controller printed:\n{said}")
@@ -138,12 +138,15 @@ def test_lambda_follows_the_markers_through_a_full_occlusion_and_both_arms_end_e
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         lines = Lines(controller)
-        lines.until(lambda lam, _: lam > RISEN, f"lambda above {RISEN} (the markers in view)")
+        lines.until(lambda lam, *_: lam > RISEN, f"lambda above {RISEN} (the markers in view)")
         _occlude(bench, "full")
-        lines.until(lambda lam, _: lam == 0.0, "lambda at its floor 0 under the full occlusion")
+        lines.until(lambda lam, *_: lam == 0.0, "lambda at its floor 0 under the full occlusion")
         _occlude(bench, "off")
-        lines.until(lambda lam, _: lam > RISEN, f"lambda above {RISEN} again once the occlusion is off")
-        lines.until(lambda _, surgeme: surgeme != "None", "a surgeme emitted by the recogniser")
+        lines.until(lambda lam, *_: lam > RISEN, f"lambda above {RISEN} again once the occlusion is off")
+        lines.until(lambda _, surgeme, __: surgeme != "None", "a surgeme emitted by the recogniser")
+        # a master stream that stalls for 30 ms holds an arm, which re-aligns and re-engages on
+        # its own: stop on a line that shows both engaged, so the end state is not a moment of that
+        lines.until(lambda _, __, line: "PSM1 ENABLED" in line and "PSM2 ENABLED" in line, "both arms ENABLED")
     finally:
         status = _stop(controller)
     figures = json.loads(out.read_text())
