@@ -7,13 +7,12 @@ import urllib.error
 import urllib.request
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 
 from controller.surgeme import Surgeme
 from controller.vision import MarkerTracker
 from harness.dry_run_task import TaskWatch
-from harness.emulate_camera import EndoscopeStream, Snapshot, scenario_endoscope
+from harness.emulate_camera import EndoscopeStream, scenario_endoscope
 from harness.emulators.mjpeg import MjpegServer
 from harness.scenarios import load_scenario
 from harness.suture.runner import start_joints
