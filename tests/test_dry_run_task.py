@@ -103,3 +103,17 @@ def test_the_online_accuracy_is_scored_on_the_20_hz_grid_against_the_timeline_on
     assert scored == pytest.approx(4.0)
     assert accuracy == pytest.approx(0.5, abs=0.013)
     assert _watch([(0.0, P)])._accuracy(10.0, None, 98.0) == (None, 0.0)
+
+
+@pytest.mark.parametrize("flags, named", [
+    (["--timeline", "no-such-timeline.json"], "--timeline no-such-timeline.json: cannot read it as JSON"),
+    (["--realtime", "1"], "--realtime: expected a SCHED_FIFO priority from 2 to 99, got 1"),
+    (["--realtime", "100"], "--realtime: expected a SCHED_FIFO priority from 2 to 99, got 100"),
+])
+def test_a_bad_dry_run_flag_is_one_line_and_exit_status_2_with_nothing_written(tmp_path, capsys, flags, named):
+    from harness.cli import main
+
+    out = tmp_path / "OUT.json"
+    assert main(["controller", "--bench", "emulated", "--json", str(out), *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err and not out.exists()
