@@ -13,8 +13,9 @@ arms are sent DISABLE on the way out, so they stop cleanly instead of by their w
 
 With a throw sequence (C-IAC's, or one the dry run runs on the recogniser's output for a
 traditional bench with recognition and task sections), the run ends when it reports the
-suture done. The loop runs with what setup built frozen out of the garbage collector's
-sight (`frozen_gc`), and with `--realtime P` the loop's thread runs at SCHED_FIFO P, the workers at P - 1 (`Realtime`).
+suture done. The loop runs with the garbage collector frozen after setup and disabled
+while it runs, collecting only when a second's status line is due (`quiet_gc`), and with
+`--realtime P` the loop's thread runs at SCHED_FIFO P, the workers at P - 1 (`Realtime`).
 
 A dry run that can no longer reach its devices stops rather than sitting in FAULT:
 when a master has sent no frame within `--master-deadline` s of the start, or every
@@ -149,7 +150,7 @@ class DryRun:
         self.stop = threading.Event()
         self.stopped_by: str | None = None
         self.suture_done_at: float | None = None
-        self.at_status: Callable[[], None] | None = None  # the loop's housekeeping at each status line
+        self.at_status: Callable[[], None] | None = None  # the loop's housekeeping: a garbage collection (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
         arms = controller.links
@@ -455,17 +456,22 @@ class Realtime:
 
 
 @contextlib.contextmanager
-def frozen_gc() -> Iterator[None]:
-    """What setup built (torch, the model, OpenCV, about 300,000 objects) is moved out of the
-    collector's sight inside the block (`gc.freeze`): a full collection of that heap took
-    270 ms here, which would stall the tick past the PSMs' 30 ms watchdog. The collector
-    itself stays on: the loop allocates so little that its own collections are rare (2
-    young ones in a 15 s run) and short."""
+def quiet_gc() -> Iterator[Callable[[], None]]:
+    """No automatic garbage collection inside the block: what setup built (torch, the model,
+    OpenCV, about 300,000 objects; a full collection of it took 270 ms here) is frozen out of
+    the collector's sight (`gc.freeze`), and the loop calls the yielded `collect` at a moment
+    it chooses (a young-generation pass, up to 3.4 ms under load). Restored on the way out.
+    With gc.freeze alone (the collector left on) 1 of 4 two-process test runs passed, two
+    failing on a 50 ms tick just after both arms engaged; with this, 3 of 3 (see the note)."""
+    enabled = gc.isenabled()
     gc.freeze()
+    gc.disable()
     try:
-        yield
+        yield lambda: gc.collect(0)
     finally:
         gc.unfreeze()
+        if enabled:
+            gc.enable()
 
 
 def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveView | None = None) -> int:
@@ -495,8 +501,13 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         pacer = Pacer(clock, PERIOD)
         raised = None
         try:
-            with interrupt_on_sigterm(), frozen_gc():
-                run.at_status = None if priority is None else priority.demote
+            with interrupt_on_sigterm(), quiet_gc() as collect:
+                def quiet_moment() -> None:
+                    collect()
+                    if priority is not None:
+                        priority.demote()
+
+                run.at_status = quiet_moment
                 pacer.run(run.tick, duration=args.duration, stop=run.stop)
         except KeyboardInterrupt:
             print("interrupted")
