@@ -461,8 +461,9 @@ def quiet_gc() -> Iterator[Callable[[], None]]:
     OpenCV, about 300,000 objects; a full collection of it took 270 ms here) is frozen out of
     the collector's sight (`gc.freeze`), and the loop calls the yielded `collect` at a moment
     it chooses (a young-generation pass, up to 3.4 ms under load). Restored on the way out.
-    With gc.freeze alone (the collector left on) 1 of 4 two-process test runs passed, two
-    failing on a 50 ms tick just after both arms engaged; with this, 3 of 3 (see the note)."""
+    With gc.freeze alone (the collector left on) 2 of 5 two-process test runs passed, the
+    others faulting on a 50 ms tick just after both arms engaged; with this, 5 of 6 (one such
+    fault): a small sample on a loaded machine, not a proof."""
     enabled = gc.isenabled()
     gc.freeze()
     gc.disable()
