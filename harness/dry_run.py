@@ -1,12 +1,21 @@
 """The dry run of `ciac-harness controller --bench FILE`: the production controller at 1 kHz on the monotonic clock.
 
-It builds the controller from a bench file exactly as the lab does (`controller.bench.
-build_controller`), runs `update(now, period)` every millisecond of a deadline loop
-(`harness.emulate.Pacer`, which counts overruns), prints the supervisors' transitions
-as they happen and a status line every second, and at the end the link statistics
-(frames accepted and rejected by reason, the oldest master state and PSM heartbeat
-seen), the controller's events and the `update()` median and p99. The arms are sent
-DISABLE on the way out, so they stop cleanly instead of by their watchdog.
+It builds the whole system a bench file describes exactly as the lab does
+(`controller.system.build_system`: teleoperation, and the endoscope, recogniser and
+C-IAC of its optional sections, their slow steps in WALL_CLOCK worker threads), runs
+`update(now, period)` every millisecond of a deadline loop (`harness.emulate.Pacer`,
+which counts overruns), prints the supervisors' transitions as they happen and a status
+line every second, and at the end the link statistics (frames accepted and rejected by
+reason, the oldest master state and PSM heartbeat seen), the controller's events, the
+suture's figures (`harness.dry_run_task`: throws, surgeme and throw times, lambda, the
+online accuracy against emulate's timeline) and the timing figures of issue 12. The
+arms are sent DISABLE on the way out, so they stop cleanly instead of by their watchdog.
+
+With a throw sequence (C-IAC's, or one the dry run runs on the recogniser's output for a
+traditional bench with recognition and task sections), the run ends when it reports the
+suture done. The loop runs with the garbage collector frozen after setup and disabled
+while it runs, collecting only when a second's status line is due (`quiet_gc`), and with
+`--realtime P` the loop's thread runs at SCHED_FIFO P, the workers at P - 1 (`Realtime`).
 
 A dry run that can no longer reach its devices stops rather than sitting in FAULT:
 when a master has sent no frame within `--master-deadline` s of the start, or every
@@ -14,20 +23,26 @@ link of an arm (its master and its PSM's heartbeat) has been silent for `LOST_AF
 s, the report names the lost devices. python-can's log (a failed recv comes with its
 traceback) is printed as one line each on stderr.
 
-Exit status (harness.exit_status): 0 when no arm ended in FAULT, 1 when one did, 2 for
-a bad flag, an invalid bench file or a device that could not be opened, 3 when a device
-was lost (or a link raised out of `update()`). SIGTERM ends the run like Ctrl-C.
+Exit status (harness.exit_status): 0 when no arm ended in FAULT (and, with a throw
+sequence, the suture is done), 1 when one did or the suture was not done when the run
+ended (--duration, Ctrl-C), 2 for a bad flag, an invalid bench file or a device that
+could not be opened, 3 when a device was lost (or a link raised out of `update()`).
+SIGTERM ends the run like Ctrl-C.
 `--live` streams what the controller sees to Foxglove (`harness.controller_view`).
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import logging
 import math
+import os
 import sys
 import threading
+import time
+from array import array
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import ExitStack, suppress
@@ -37,15 +52,16 @@ from time import perf_counter
 import can
 import numpy as np
 
-from controller.assembly import build_controller
 from controller.bench import PAIRS, BenchConfig, BenchError, load_bench
 from controller.device_registry import DeviceOpenError
 from controller.controller import Controller
+from controller.system import build_system
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.psm_bus import PsmNotReady
 from harness.atomic import write_atomic
 from harness.controller_view import ControllerView
 from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE
+from harness.dry_run_task import TaskWatch, load_timeline
 from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
 from harness.exit_status import BadInput, ExitStatus
 from harness.live import LiveView, live_view
@@ -124,18 +140,23 @@ class DryRun:
     def __init__(self, controller: Controller, clock: Clock, period: float = PERIOD,
                  say: Callable[[str], None] = print, master_deadline: float = MASTER_DEADLINE,
                  lost_after: float = LOST_AFTER, addresses: Mapping[str, str] | None = None,
-                 view: ControllerView | None = None) -> None:
+                 view: ControllerView | None = None, task: TaskWatch | None = None) -> None:
         self.controller, self.clock, self.period, self.say = controller, clock, period, say
         self.view = view  # a live view of what the controller sees
+        self.task = task  # the suture followed: the run ends when its throw sequence is done
         self.master_deadline, self.lost_after = master_deadline, lost_after
         self.addresses = dict(addresses or {})
-        self.update_s: list[float] = []
+        self.update_s = array("d")  # 8 bytes a tick, no float object kept
         self.stop = threading.Event()
         self.stopped_by: str | None = None
+        self.suture_done_at: float | None = None
+        self.at_status: Callable[[], None] | None = None  # the loop's housekeeping: a garbage collection (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
         arms = controller.links
-        self._ages = {name: math.inf for arm in arms for name in device_names(arm)}
+        self._links = list(arms.items())  # iterated every tick: no view or dict built
+        self._ages = {arm: [math.inf, math.inf] for arm in arms}  # the master's and the PSM heartbeat's last age
+        self._masters_heard = False
         self.quiet_ticks = dict.fromkeys(arms, 0)  # ticks since any link of the arm was last heard
         self._seen_safety = dict.fromkeys(arms, 0)
         self._seen_events = 0
@@ -152,36 +173,53 @@ class DryRun:
         self.update_s.append(perf_counter() - start)
         if self.view is not None:
             self.view.after_update(now)
+        task = self.task
+        if task is not None:
+            task.tick(now)
+            if task.done and self.suture_done_at is None:
+                self.suture_done_at = now
+                self.say(f"{now:9.3f} s  the throw sequence reports the suture done")
+                self.stop.set()
         self._watch(now)
         self._check_links(now)
 
     def _check_links(self, now: float) -> None:
-        """Stop the run once a master never spoke by its deadline or an arm's links are all silent."""
+        """Stop the run once a master never spoke by its deadline or an arm's links are all silent.
+
+        A quiet tick builds nothing (no dict, list or slice): the 1 kHz loop's budget."""
         if self._started is None:
             self._started = now
         running = now - self._started
-        silence = {}
-        for arm, link in self.controller.links.items():
-            master, psm = device_names(arm)
-            ages = {master: link.master.age(), psm: link.psm.heartbeat_age()}
-            if any(age < self._ages[name] for name, age in ages.items()):  # a fresh frame resets an age
+        lost_after, gone = self.lost_after, False
+        for arm, link in self._links:
+            master_age, psm_age = link.master.age(), link.psm.heartbeat_age()
+            ages = self._ages[arm]
+            if master_age < ages[0] or psm_age < ages[1]:  # a fresh frame resets an age
                 self.quiet_ticks[arm] = 0
             else:
                 self.quiet_ticks[arm] += 1
-            self._ages.update(ages)
-            silence.update({name: min(age, running) for name, age in ages.items()})
-        if running >= self.master_deadline:
-            mute = [device_names(arm)[0] for arm, link in self.controller.links.items() if link.master.latest is None]
+            ages[0], ages[1] = master_age, psm_age
+            gone = gone or (min(master_age, running) >= lost_after and min(psm_age, running) >= lost_after)
+        if running >= self.master_deadline and not self._masters_heard:
+            mute = [device_names(arm)[0] for arm, link in self._links if link.master.latest is None]
+            self._masters_heard = not mute
             if mute:
                 self._lose(mute, f"no master frames for {self.master_deadline:g} s from {self._where(mute)}")
                 return
-        gone = [arm for arm in self.controller.links
-                if all(silence[name] >= self.lost_after for name in device_names(arm))]
         if gone:
-            closed = {device_names(arm)[0] for arm, link in self.controller.links.items() if not link.master.connected}
-            lost = [name for name, quiet in silence.items() if quiet >= self.lost_after or name in closed]
-            arms = " and ".join(f"PSM{arm}" for arm in gone)
-            self._lose(lost, f"every link of {arms} silent for {self.lost_after:g} s; lost {self._where(lost)}")
+            self._lose_silent(running)
+
+    def _lose_silent(self, running: float) -> None:
+        """Every link of an arm silent for `lost_after`: name the arms and every device lost."""
+        silence = {}
+        for arm, link in self._links:
+            master, psm = device_names(arm)
+            silence[master], silence[psm] = min(link.master.age(), running), min(link.psm.heartbeat_age(), running)
+        gone = [arm for arm, _ in self._links if all(silence[name] >= self.lost_after for name in device_names(arm))]
+        closed = {device_names(arm)[0] for arm, link in self._links if not link.master.connected}
+        lost = [name for name, quiet in silence.items() if quiet >= self.lost_after or name in closed]
+        arms = " and ".join(f"PSM{arm}" for arm in gone)
+        self._lose(lost, f"every link of {arms} silent for {self.lost_after:g} s; lost {self._where(lost)}")
 
     def _where(self, names: list[str]) -> str:
         return ", ".join(f"{name} ({self.addresses[name]})" if name in self.addresses else name for name in names)
@@ -191,33 +229,47 @@ class DryRun:
         self.stop.set()
 
     def _watch(self, now: float) -> None:
-        for arm, link in self.controller.links.items():
+        """Print new transitions and first events, keep the oldest ages seen; nothing is built
+        unless a transition or an event came."""
+        for arm, link in self._links:
             events = link.supervisor.events
-            for event in events[self._seen_safety[arm]:]:
-                self.say(f"{event.time:9.3f} s  PSM{arm} -> {event.state.value}: {event.reason}")
-            self._seen_safety[arm] = len(events)
-            if link.master.latest is not None:
-                self.max_master_age[arm] = max(self.max_master_age[arm], link.master.age())
-            if link.psm.robot_state is not None:
-                self.max_heartbeat_age[arm] = max(self.max_heartbeat_age[arm], link.psm.heartbeat_age())
+            if len(events) > self._seen_safety[arm]:
+                for event in events[self._seen_safety[arm]:]:
+                    self.say(f"{event.time:9.3f} s  PSM{arm} -> {event.state.value}: {event.reason}")
+                self._seen_safety[arm] = len(events)
+            master, psm = link.master, link.psm
+            if master.latest is not None:
+                age = master.age()
+                if age > self.max_master_age[arm]:
+                    self.max_master_age[arm] = age
+            if psm.robot_state is not None:
+                age = psm.heartbeat_age()
+                if age > self.max_heartbeat_age[arm]:
+                    self.max_heartbeat_age[arm] = age
             try:
-                stamp = link.psm.measured_js().timestamp
+                stamp = psm.measured_js().timestamp
             except PsmNotReady:
                 continue
             if stamp != self._last_state_time[arm]:
                 self.fresh_state_ticks[arm] += 1
                 self._last_state_time[arm] = stamp
-        for event in self.controller.events[self._seen_events:]:
-            key = f"{_who(event.arm)} {event.kind}"
-            if not self.event_counts[key]:
-                self.say(f"{event.time:9.3f} s  {key}: {event.detail} (further ones counted)")
-            self.event_counts[key] += 1
-        self._seen_events = len(self.controller.events)
+        events = self.controller.events
+        if len(events) > self._seen_events:
+            for event in events[self._seen_events:]:
+                key = f"{_who(event.arm)} {event.kind}"
+                if not self.event_counts[key]:
+                    self.say(f"{event.time:9.3f} s  {key}: {event.detail} (further ones counted)")
+                self.event_counts[key] += 1
+            self._seen_events = len(events)
         if now >= self._next_status:
-            self._next_status += STATUS_EVERY
+            self._next_status = max(self._next_status + STATUS_EVERY, now)  # no burst after a stall
+            if self.at_status is not None:
+                self.at_status()
+            task = "" if self.task is None else "  " + self.task.status()
             self.say(f"{now:9.3f} s  " + "  ".join(
                 f"PSM{arm} {link.supervisor.state.value} (master {_ms(link.master.age())} ms, "
-                f"heartbeat {_ms(link.psm.heartbeat_age())} ms)" for arm, link in self.controller.links.items()))
+                f"heartbeat {_ms(link.psm.heartbeat_age())} ms)" for arm, link in self.controller.links.items())
+                + task)
 
     def figures(self) -> dict:
         arms = {}
@@ -237,7 +289,7 @@ class DryRun:
                         "heartbeat_age_ms": _ms(psm.heartbeat_age()),
                         "max_heartbeat_age_ms": _ms(self.max_heartbeat_age[arm])},
             }
-        times = np.array(self.update_s or [0.0]) * 1e6
+        times = (np.frombuffer(self.update_s, dtype=float) if len(self.update_s) else np.zeros(1)) * 1e6
         return {
             "stopped_by": self.stopped_by,
             "lost": self.lost,
@@ -249,6 +301,74 @@ class DryRun:
             "update_median_us": float(np.median(times)), "update_p99_us": float(np.percentile(times, 99)),
             "update_max_us": float(times.max()),
         }
+
+
+#: s at most spent reading what the devices sent while the system was being built
+CATCH_UP_FOR = 5.0
+#: a round of polls this quick (s) has nothing left over from the setup
+CAUGHT_UP = 2e-4
+
+
+def catch_up(controller: Controller, clock: Clock, most: float = CATCH_UP_FOR) -> float:
+    """Read, before the first tick, what the devices streamed while the system was built.
+
+    The masters stream at 1 kHz and the PSMs report from the moment their links open, but
+    the camera, the model and torch take seconds to load after that: a first `update()`
+    that decoded those seconds of backlog took over a second (the PSMs' watchdog faulted
+    both arms). Polling every link until a round is quick costs the same once, before any
+    deadline. Returns the seconds spent."""
+    start = clock.now()
+    while clock.now() - start < most:
+        round_start = perf_counter()
+        for link in controller.links.values():
+            link.master.poll()
+            link.psm.poll()
+        if perf_counter() - round_start < CAUGHT_UP:
+            break
+    return clock.now() - start
+
+
+def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dict:
+    """The real-time keys of issue 12, point 4 (`update_us` from `DryRun.figures`)."""
+    vision, recognition = controller.vision, controller.recognition
+    latency = vision.counters.latency if vision is not None and vision.counters.latency else None
+    return {
+        "ticks": pacer.ticks,
+        "overrun_fraction": pacer.overruns / pacer.ticks if pacer.ticks else None,
+        "update_p50_us": update_us["update_median_us"], "update_p99_us": update_us["update_p99_us"],
+        "update_max_us": update_us["update_max_us"],
+        "vision_frames_received": None if vision is None else vision.counters.received,
+        "vision_frames_processed": None if vision is None else vision.counters.processed,
+        "vision_frames_dropped": None if vision is None else vision.counters.dropped,
+        "vision_latency_p99_ms": None if latency is None else float(np.percentile(latency, 99) * 1e3),
+        "recognition_steps": None if recognition is None else recognition.counters.steps,
+        "recognition_steps_missed": None if recognition is None else recognition.counters.missed,
+    }
+
+
+TIMING_KEYS = ("ticks", "overrun_fraction", "update_p50_us", "update_p99_us", "update_max_us",
+               "vision_frames_received", "vision_frames_processed", "vision_latency_p99_ms",
+               "recognition_steps", "recognition_steps_missed")
+
+
+def _task_report(figures: dict) -> list[str]:
+    lines = []
+    if figures.get("throw_sequence") is not None:
+        done = "the suture done" if figures["suture_done"] else "the suture not done"
+        lines.append(f"throws completed: {figures['throws_completed']} ({done}; the {figures['throw_sequence']}'s "
+                     f"throw sequence); per throw s: " + ", ".join(
+                         f"{t['throw']}: {t['seconds']:.1f}" if t["seconds"] is not None else f"{t['throw']}: -"
+                         for t in figures["throw_times_s"]))
+        lines.append("per surgeme s: " + (", ".join(f"{k} {v:.1f}" for k, v in figures["surgeme_times_s"].items()) or "-"))
+    lam = figures.get("lambda")
+    if lam is not None and lam["ticks"]:
+        lines.append(f"lambda mean {lam['mean']:.3f}, at floor {lam['at_floor']:.3f}; per axis mean "
+                     f"{[round(v, 3) for v in lam['axis_mean']]}, at floor {[round(v, 3) for v in lam['axis_at_floor']]}")
+    if figures.get("online_accuracy") is not None:
+        lines.append(f"online accuracy {figures['online_accuracy']:.3f} over {figures['online_accuracy_scored_s']:.1f} s")
+    lines.append("  ".join(f"{key} {figures[key]:.4g}" if isinstance(figures[key], float) else f"{key} {figures[key]}"
+                           for key in TIMING_KEYS))
+    return lines
 
 
 def _report(figures: dict) -> str:
@@ -265,6 +385,7 @@ def _report(figures: dict) -> str:
                  f"(lateness p99 {figures['late_p99_us']:.0f} us, max {figures['late_max_us']:.0f} us)")
     if figures["controller_events"]:
         lines.append(f"controller events: {figures['controller_events']}")
+    lines += _task_report(figures)
     if figures["lost"]:
         lines.append(f"lost: {', '.join(figures['lost'])}")
     return "\n".join(lines)
@@ -273,35 +394,121 @@ def _report(figures: dict) -> str:
 def main(args: argparse.Namespace) -> int:
     check_seconds("--duration", args.duration, MAX_DURATION)
     check_seconds("--master-deadline", args.master_deadline, MAX_MASTER_DEADLINE)
+    if args.realtime is not None and not 2 <= args.realtime <= MAX_PRIORITY:
+        raise BadInput(f"--realtime: expected a SCHED_FIFO priority from 2 to {MAX_PRIORITY}, got {args.realtime}")
     try:
         path = bench_path(args.bench)
         bench = load_bench(path)
     except (FileNotFoundError, BenchError) as error:
         raise BadInput(str(error)) from None
+    if args.timeline is not None:
+        load_timeline(args.timeline)  # read again at the end: emulate keeps it up to date
     with can_log_on_one_line(), live_view(args.live, budget=None) as live:
         return _run(args, path, bench, live)
 
 
+def timeline_path(args: argparse.Namespace, bench: Path) -> Path | None:
+    """--timeline, or emulate's default beside the bench file (NAME.timeline.json) if it is there."""
+    if args.timeline is not None:
+        return args.timeline
+    beside = bench.with_name(bench.stem + ".timeline.json")
+    return beside if beside.exists() else None
+
+
+MAX_PRIORITY = 99
+
+
+class Realtime:
+    """The 1 kHz loop's thread at SCHED_FIFO `priority`, every other thread of the process
+    (marker tracking, the forward pass, the camera's reader) at `priority - 1`: the tick
+    preempts them, and they preempt the host's ordinary work, so their results stay fresh
+    enough for the camera watch. They stay real-time because of the GIL: a worker at normal
+    priority preempted while it holds the GIL stalls the tick (measured: a 100 ms lateness,
+    vision results 205 ms late at p99). A thread starts with its creator's policy, so
+    `demote()` (called at each status line) moves the threads started since. Linux only,
+    root or CAP_SYS_NICE; BadInput when the OS refuses."""
+
+    def __init__(self, priority: int) -> None:
+        self.priority = priority
+        self._demoted: set[int] = set()
+
+    def __enter__(self) -> "Realtime":
+        self._before = os.sched_getscheduler(0), os.sched_getparam(0)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        except (AttributeError, OSError) as error:
+            raise BadInput(f"--realtime {self.priority}: the OS refused SCHED_FIFO ({error}); it needs Linux and "
+                           "root or CAP_SYS_NICE (chrt -f works as a check)") from None
+        self._main = threading.get_native_id()
+        self.demote()
+        return self
+
+    def demote(self) -> None:
+        for thread in threading.enumerate():
+            tid = thread.native_id
+            if tid is not None and tid != self._main and tid not in self._demoted:
+                with suppress(OSError):  # a thread that ended meanwhile
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority - 1))
+                self._demoted.add(tid)
+
+    def __exit__(self, *exc: object) -> None:
+        os.sched_setscheduler(0, *self._before)
+
+
+@contextlib.contextmanager
+def quiet_gc() -> Iterator[Callable[[], None]]:
+    """No automatic garbage collection inside the block: what setup built (torch, the model,
+    OpenCV, about 300,000 objects; a full collection of it took 270 ms here) is frozen out of
+    the collector's sight (`gc.freeze`), and the loop calls the yielded `collect` at a moment
+    it chooses (a young-generation pass, up to 3.4 ms under load). Restored on the way out.
+    With gc.freeze alone (the collector left on) 2 of 5 two-process test runs passed, the
+    others faulting on a 50 ms tick just after both arms engaged; with this, 5 of 6 (one such
+    fault): a small sample on a loaded machine, not a proof."""
+    enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield lambda: gc.collect(0)
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
+
+
 def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveView | None = None) -> int:
     clock = MonotonicClock()
+    clock_origin = time.monotonic() - clock.now()  # the controller's time 0 on the host's monotonic clock
     with ExitStack() as resources:
         try:
-            controller = build_controller(bench, clock, resources)
+            controller = build_system(bench, clock, resources)
         except DeviceOpenError as error:
             print(f"ciac-harness controller: could not open {error}")
             return ExitStatus.BAD_INPUT
+        except BenchError as error:
+            raise BadInput(f"{path}: {error}") from None
         print(f"controller on bench {bench.name!r} ({path}): " + ", ".join(
             f"PSM{arm} <- {master.describe()}, bus {psm.describe()}" for arm, master, psm in bench.arms()), flush=True)
         addresses = {}
         for arm, master, psm in bench.arms():
             master_name, psm_name = device_names(arm)
             addresses |= {master_name: master.describe(), psm_name: psm.describe()}
-        run = DryRun(controller, clock, PERIOD, master_deadline=args.master_deadline, addresses=addresses,
-                     view=ControllerView(controller, live) if live is not None else None)
+        priority = resources.enter_context(Realtime(args.realtime)) if args.realtime is not None else None
+        caught_up = catch_up(controller, clock)
+        print(f"read the devices' backlog of the setup in {caught_up:.2f} s", flush=True)
+        task = TaskWatch(controller, bench)
+        run = DryRun(controller, clock, PERIOD, say=lambda text: print(text, flush=True),
+                     master_deadline=args.master_deadline, addresses=addresses,
+                     view=ControllerView(controller, live) if live is not None else None, task=task)
         pacer = Pacer(clock, PERIOD)
         raised = None
         try:
-            with interrupt_on_sigterm():
+            with interrupt_on_sigterm(), quiet_gc() as collect:
+                def quiet_moment() -> None:
+                    collect()
+                    if priority is not None:
+                        priority.demote()
+
+                run.at_status = quiet_moment
                 pacer.run(run.tick, duration=args.duration, stop=run.stop)
         except KeyboardInterrupt:
             print("interrupted")
@@ -313,12 +520,18 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         for link in controller.links.values():
             with suppress(can.CanError, OSError):
                 link.psm.disable()
-        figures = {"bench": str(path), "duration_s": round(clock.now(), 3),
-                   **pacer.figures(), **run.figures(), "stopped_by": stopped_by}
+        end = clock.now()
+        timeline_file = timeline_path(args, path)
+        timeline = load_timeline(timeline_file) if timeline_file is not None else None
+        device_figures = run.figures()
+        figures = {"bench": str(path), "duration_s": round(end, 3), "timeline": None if timeline_file is None
+                   else str(timeline_file), **pacer.figures(), **device_figures, "stopped_by": stopped_by,
+                   **task.figures(end, timeline, clock_origin), **timing_figures(pacer, controller, device_figures)}
     print(_report(figures))
     if args.json:
         write_atomic(args.json, json.dumps(figures, indent=2).encode())
     if stopped_by is not None:
         return ExitStatus.DEVICE_LOST
     faulted = any(arm["supervisor"] == "FAULT" for arm in figures["arms"].values())
-    return ExitStatus.FAILED if faulted else ExitStatus.DONE
+    unfinished = task.throws is not None and not task.done
+    return ExitStatus.FAILED if faulted or unfinished else ExitStatus.DONE
