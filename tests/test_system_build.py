@@ -1,12 +1,11 @@
-"""`build_system`: the controller a whole bench describes, and its C-IAC equal, field by field,
-to the one the lock-step harness wires today (harness.lockstep.ciac_wiring.psm1_ciac)."""
+"""`build_system`: the controller a whole bench describes; and the lock-step rig's C-IAC, built
+by it from the bench the rig describes, holds the numbers the scenario and the task hold."""
 from __future__ import annotations
 
 import itertools
 import threading
 import time
 from contextlib import ExitStack
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,16 +14,18 @@ from controller.bench import BenchConfig, BenchError
 from controller.device_registry import DeviceOpenError
 from controller.ciac_assist import CiacAssistance
 from controller.confidence import BetaConfidence, LinearRampConfidence
-from controller.surgeme import Surgeme
 from controller.system import build_system
-from controller.workers import WALL_CLOCK
+from controller.workers import LOCKSTEP, WALL_CLOCK
 from firmware_io.clock import SimulatedClock
 from firmware_io.endoscope import Frame, NewestFrame
-from harness.lockstep.ciac_wiring import psm1_ciac
 from harness.emulators.latency import LinkImpairment
+from harness.exit_status import BadInput
 from harness.emulators.sigma7 import EmulatedSigma7Server
-from harness.reaching.runner import _entry_points_task
-from harness.scenarios import Scenario, load_scenario
+from harness.lockstep.rig import build_rig
+from harness.reaching.runner import ReachingRun
+from harness.scenarios import load_scenario
+from harness.suture.runner import SutureRun
+from harness.suture.world import PRESS
 from tests.test_bench_sections import MODEL, system_bench
 
 _channels = itertools.count()
@@ -52,61 +53,107 @@ def _devices(stack: ExitStack, data: dict) -> dict:
     return data
 
 
-def bench_of(scenario: Scenario, stack: ExitStack) -> dict:
-    """The bench the lock-step rig will describe for a target-reaching scenario: its devices,
-    and the sections from the scenario's numbers (PSM1's pose in the camera section, or on
-    psms.psm1 when the scenario runs without the endoscope)."""
-    scene, settings = scenario.scene, scenario.ciac
-    T_camera_world = np.linalg.inv(scene.T_world_camera)
-    data = system_bench()
-    data.pop("recognition")
-    data["camera"].update(T_camera_psm1=(T_camera_world @ scene.T_world_psm(1)).tolist(),
-                          rate_hz=scenario.endoscope.camera.rate_hz)
-    data["task"] = {"T_camera_task": (T_camera_world @ scene.T_world_task).tolist(),
-                    "entry_points": [p.tolist() for p in _entry_points_task(scenario)],
-                    "positioning_height": settings.positioning_height, "handoff_height": settings.handoff_height,
-                    "pull_height": settings.pull_height, "throws": len(scenario.task.distances)}
-    data["ciac"] = {key: getattr(settings, key) for key in (
-        "confidence", "ramp_duration", "lam_max", "beta_window", "beta_w1", "beta_w0", "L1", "L2", "lead",
-        "turn_rate", "intent_backend", "workspace_lo", "workspace_hi")}
-    data = _devices(stack, data)
-    if not scenario.endoscope.enabled:
-        data.pop("camera")
-        data["psms"]["psm1"].pop("R_camera_psm")
-        data["psms"]["psm1"]["T_camera_psm"] = (T_camera_world @ scene.T_world_psm(1)).tolist()
-    return data
+def _reaching_entry_points(scenario) -> list[tuple]:
+    """The study's entry points (task frame): on the line from the start, on the tissue surface."""
+    task = scenario.task
+    direction = np.asarray(task.direction) / np.linalg.norm(task.direction)
+    return [(*(np.asarray(task.start[:2]) + d * direction[:2]), task.surface_z) for d in task.distances]
 
 
-def _confidence_numbers(confidence) -> dict:
-    if isinstance(confidence, BetaConfidence):
-        return {"kind": "beta", **{k: getattr(confidence, k) for k in ("window", "w1", "w0", "alpha0", "beta0",
-                                                                        "rescale")},
-                "lam_max": confidence._lam_max}
-    assert isinstance(confidence, LinearRampConfidence)
-    return {"kind": "ramp", "duration": confidence.duration, "start": confidence.start, "lam_max": confidence._lam_max}
+def _rig_ciac(scenario, task):
+    """The rig's C-IAC on PSM1 for `task` (a ReachingRun or SutureRun), and the rig, closed."""
+    rig = build_rig(scenario, 1, task.start_joints(), task=task.bench())
+    try:
+        assert rig.controller.vision_processing == rig.controller.recognition_processing == LOCKSTEP
+        return rig.controller.assistance.get(1), rig
+    finally:
+        rig.close()
+
+
+def _expected_confidence(settings, confidence) -> None:
+    """`confidence` is the scenario's: the ramp or the Beta model, with its numbers."""
+    if settings.confidence == "beta":
+        assert isinstance(confidence, BetaConfidence)
+        assert (confidence.window, confidence.w1, confidence.w0, confidence.alpha0, confidence.beta0) == (
+            settings.beta_window, settings.beta_w1, settings.beta_w0, 1.0, 1.0)
+    else:
+        assert isinstance(confidence, LinearRampConfidence)
+        assert confidence.duration == settings.ramp_duration
+    assert confidence._lam_max == settings.lam_max
+
+
+def _expected_config(config, scenario) -> None:
+    """The CiacConfig fields that come from the scenario's `ciac` settings (and its endoscope)."""
+    settings = scenario.ciac
+    for key in ("workspace_lo", "workspace_hi", "pull_height", "L1", "L2", "lead", "turn_rate", "intent_backend"):
+        assert getattr(config, key) == getattr(settings, key), key
+    assert config.dt == scenario.period == 0.001
+    assert config.reindex_on_handback is True
+    if settings.confidence == "beta":
+        assert config.frame_timeout == 0.1
+        assert config.frame_period == pytest.approx(1.0 / scenario.endoscope.camera.rate_hz, rel=1e-15)
+    else:
+        assert config.frame_timeout is None
+
+
+def _expected_pose(assist: CiacAssistance, scenario) -> None:
+    # the task frame in PSM1's base, through the camera frame: equal to rounding only (1e-17
+    # here), which is enough to change a lock-step command digest (see issue 12's report)
+    scene = scenario.scene
+    np.testing.assert_allclose(assist.T_psm_task, np.linalg.inv(scene.T_world_psm(1)) @ scene.T_world_task,
+                               rtol=0.0, atol=1e-15)
 
 
 @pytest.mark.parametrize("name", ["target-reaching", "target-reaching-camera"])
-def test_ciac_from_the_bench_equals_the_harness_wiring_field_by_field(name):
+def test_the_rigs_ciac_in_target_reaching_holds_the_scenarios_numbers(name):
     scenario = load_scenario(name)  # the study's ramp without the endoscope; the Beta confidence with it
-    assert scenario.period == 0.001
-    surgemes = SimpleNamespace(current=lambda now: Surgeme.POSITIONING)
-    with ExitStack() as stack:
-        bench = BenchConfig.model_validate(bench_of(scenario, stack))
-        frames = Frames() if bench.camera is not None else None
-        controller = build_system(bench, SimulatedClock(), stack, frame_source=frames, surgemes=surgemes)
-        ours = controller.assistance[1]
-        theirs = psm1_ciac(scenario, SimpleNamespace(controller=controller), surgemes,
-                           _entry_points_task(scenario), scenario.ciac.positioning_height,
-                           scenario.ciac.handoff_height)
-    assert isinstance(ours, CiacAssistance) and ours.surgemes is surgemes
-    assert ours.mapping is theirs.mapping is controller.links[1].mapping
-    assert ours.blender.config.model_dump() == theirs.blender.config.model_dump()
-    assert _confidence_numbers(ours.blender.confidence) == _confidence_numbers(theirs.blender.confidence)
-    assert _confidence_numbers(ours.blender.confidence)["kind"] == scenario.ciac.confidence
-    # the same pose through the camera frame: equal to rounding only (1e-16 here), which is
-    # enough to change a lock-step command digest: see the note of issue 12's report
-    np.testing.assert_allclose(ours.T_psm_task, theirs.T_psm_task, rtol=0.0, atol=1e-15)
+    task = ReachingRun(scenario, 1, "ciac")
+    assist, rig = _rig_ciac(scenario, task)
+    assert isinstance(assist, CiacAssistance) and assist.surgemes is task.experimenter
+    assert assist.mapping is rig.controller.links[1].mapping
+    config = assist.blender.config
+    np.testing.assert_allclose(config.entry_points, _reaching_entry_points(scenario), rtol=0.0, atol=1e-15)
+    assert len(config.entry_points) == 4
+    assert (config.positioning_height, config.handoff_height) == (scenario.ciac.positioning_height,
+                                                                  scenario.ciac.handoff_height)
+    _expected_config(config, scenario)
+    _expected_confidence(scenario.ciac, assist.blender.confidence)
+    _expected_pose(assist, scenario)
+    assert (rig.bench.camera is not None) == scenario.endoscope.enabled
+    if rig.bench.camera is not None:
+        assert rig.controller.camera.source is rig.frames  # the lock-step camera's delayed frames
+
+
+@pytest.mark.parametrize("model", [None, MODEL])
+def test_the_rigs_ciac_in_the_suture_holds_the_throws_and_the_needles_heights(model):
+    scenario = load_scenario("four-throw-suture")
+    task = SutureRun(scenario, 1, "ciac", model=model)
+    assist, rig = _rig_ciac(scenario, task)
+    world = task.world
+    config = assist.blender.config
+    assert config.entry_points == tuple(tuple(t.entry) for t in world.throws) == (
+        (0.045, -0.01, 0.0), (0.03, -0.01, 0.0), (0.015, -0.01, 0.0), (0.0, -0.01, 0.0))
+    assert config.positioning_height == world.throws[0].grasp[2] - PRESS != scenario.ciac.positioning_height
+    assert config.handoff_height == scenario.task.handoff_height
+    _expected_config(config, scenario)
+    _expected_confidence(scenario.ciac, assist.blender.confidence)
+    _expected_pose(assist, scenario)
+    if model is None:  # the operator's ground truth, no recogniser
+        assert assist.surgemes is task._truth and rig.controller.recogniser is None
+    else:  # the recogniser, with the paper's EMA 10 and threshold 0.8
+        assert assist.surgemes is rig.controller.recogniser
+        assert (rig.controller.recogniser.post.alpha, rig.controller.recogniser.post.threshold) == (2.0 / 11, 0.8)
+
+
+def test_a_traditional_rig_has_no_ciac_and_a_scenario_the_bench_refuses_is_bad_input():
+    scenario = load_scenario("four-throw-suture")
+    assist, rig = _rig_ciac(scenario, SutureRun(scenario, 1, "traditional"))
+    assert assist is None and rig.controller.assistance == {} and rig.bench.ciac is rig.bench.task is None
+    assert rig.controller.camera is not None and rig.controller.recogniser is None
+    fast = scenario.model_copy(update={"ciac": scenario.ciac.model_copy(update={"turn_rate": 20.0})})
+    with pytest.raises(BadInput, match=r"^scenario four-throw-suture: its bench: ciac.turn_rate: Input should be "
+                                       r"less than or equal to 10, got 20.0$"):
+        build_rig(fast, 1, SutureRun(fast, 1, "ciac").start_joints(), task=SutureRun(fast, 1, "ciac").bench())
 
 
 def test_the_system_bench_builds_camera_recogniser_and_ciac_and_joins_its_threads():

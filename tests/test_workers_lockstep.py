@@ -1,6 +1,7 @@
 """The workers in lock-step: marker tracking and the recogniser's forward pass in a thread give
 the same results, tick for tick, and the same command digest as inline; a declared latency
-delivers each result that much later; at wall clock a busy worker drops and misses."""
+delivers each result that much later; the rig joins the threads when the run ends; at wall
+clock a busy worker drops and misses."""
 from __future__ import annotations
 
 import threading
@@ -17,13 +18,15 @@ from tests.test_suture_run import QUICK, _scenario
 
 
 class Workers:
-    """A TickHook: before the first tick, the controller's workers become `vision` / `recognition`;
-    after every tick, each new vision result as (tick, capture time, sequence, board_seen, keydot_seen)."""
+    """A TickHook: before the first tick, the controller's workers become `vision` / `recognition`
+    (the rig builds them `LOCKSTEP`); after every tick, each new vision result as (tick, capture
+    time, sequence, board_seen, keydot_seen), and the workers' threads alive during the run."""
 
     def __init__(self, vision: Processing | None = None, recognition: Processing | None = None) -> None:
         self.vision, self.recognition = vision, recognition
         self.controller = None
         self.seen: list[tuple] = []
+        self.running: set[str] = set()
         self._latest = None
 
     def before_tick(self, now, rig, hands) -> None:
@@ -39,9 +42,16 @@ class Workers:
         if camera is not None and camera.latest is not self._latest:
             self._latest = r = camera.latest
             self.seen.append((now, r.timestamp, r.sequence, r.board_seen, r.keydot_seen))
+        self.running.update(_worker_threads())
 
     def threads(self) -> list[str]:
-        return sorted(t.name for t in threading.enumerate() if t.name.startswith(("vision", "recognition")))
+        """The workers' threads that ran during the run, once it has ended: none may be left."""
+        assert _worker_threads() == [], "the rig's close joins the workers' threads"
+        return sorted(self.running)
+
+
+def _worker_threads() -> list[str]:
+    return sorted(t.name for t in threading.enumerate() if t.name.startswith(("vision", "recognition")))
 
 
 def _camera_run(tmp_path, name: str, vision: Processing) -> tuple:
@@ -49,10 +59,7 @@ def _camera_run(tmp_path, name: str, vision: Processing) -> tuple:
     hook = Workers(vision=vision)
     result = run_scenario(scenario, seed=1, out_dir=tmp_path / name, controller="ciac", hooks=[hook],
                           record_images=0.0)
-    counters = hook.controller.vision.counters
-    threads = hook.threads()
-    hook.controller.close()
-    return result, hook.seen, counters, threads
+    return result, hook.seen, hook.controller.vision.counters, hook.threads()
 
 
 def test_vision_in_a_thread_equals_inline_frame_for_frame_and_digest(tmp_path):
@@ -90,7 +97,6 @@ def test_the_recogniser_in_a_thread_emits_what_inline_does_on_a_short_suture(tmp
         runs[name + "-threads"] = hook.threads()
         runs[name + "-counters"] = hook.controller.recognition.counters
         runs[name + "-probabilities"] = hook.controller.recogniser.last_probabilities
-        hook.controller.close()
     inline, threaded = runs["inline"], runs["thread"]
     assert runs["thread-threads"] == ["recognition_0"] and runs["inline-threads"] == []
     predicted = threaded.timeline["predicted"]

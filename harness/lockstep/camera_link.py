@@ -2,10 +2,12 @@
 
 The rendered frame (captured at its own timestamp) reaches the controller's
 `FrameSource` once the capture-to-controller latency has passed on the simulated clock,
-like the video pipeline of the lab. `DelayedFrames` is that `FrameSource`;
-`LockstepCamera` renders from the ground truth when a frame is due and feeds it (with the
-scene's own occluders, such as the suture needle, drawn into every frame), and hands
-each rendered frame to the run's Foxglove channels, which record some as images.
+like the video pipeline of the lab. `DelayedFrames` is that `FrameSource` (the rig builds
+the controller on it: `Rig.frames`); `LockstepCamera` renders from the ground truth when a
+frame is due and feeds it (with the scene's own occluders, such as the suture needle,
+drawn into every frame), and hands each rendered frame to the run's Foxglove channels,
+which record some as images. `endoscope_model` is the calibration both the rendering and
+the bench's camera section use.
 """
 from __future__ import annotations
 
@@ -13,8 +15,6 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from typing import TYPE_CHECKING
 
-from controller.controller import CameraInput
-from controller.vision import MarkerTracker
 from firmware_io.endoscope import CameraModel, Frame, NewestFrame
 from harness.emulators.endoscope import EmulatedEndoscope, Occluder, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FaultyEndoscope
@@ -24,7 +24,15 @@ from harness.recording import Recorder
 if TYPE_CHECKING:
     from harness.foxglove_channels import RunChannels
     from harness.lockstep.rig import Rig
-    from harness.lockstep.settings import ScenarioBase
+    from harness.lockstep.settings import EndoscopeSettings, ScenarioBase
+
+
+def endoscope_model(settings: EndoscopeSettings) -> CameraModel:
+    """The endoscope's calibration: the default optics at the scenario's resolution."""
+    model = CameraModel()
+    if (settings.width, settings.height) != (model.width, model.height):
+        model = model.scaled(settings.width, settings.height)
+    return model
 
 
 class DelayedFrames:
@@ -46,24 +54,24 @@ class DelayedFrames:
 
 
 class LockstepCamera:
-    """The endoscope in a lock-step run: renders when a frame is due, delivers it late."""
+    """The endoscope in a lock-step run: renders when a frame is due, delivers it late on
+    the rig's `frames` (the controller's feed; the rig has them when the scenario's
+    endoscope is enabled)."""
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None) -> None:
         settings = scenario.endoscope
-        model = CameraModel()
-        if (settings.width, settings.height) != (model.width, model.height):
-            model = model.scaled(settings.width, settings.height)
+        if rig.frames is None:
+            raise ValueError(f"scenario {scenario.name}: the endoscope is not enabled, the rig has no camera feed")
         config = settings.camera.model_copy(update={"seed": seed})
-        self.endoscope = FaultyEndoscope(EmulatedEndoscope(model, scenario.scene.T_world_camera, config),
-                                         settings.faults)
-        self.link = DelayedFrames(settings.latency, seed=seed)
+        self.endoscope = FaultyEndoscope(EmulatedEndoscope(endoscope_model(settings), scenario.scene.T_world_camera,
+                                                           config), settings.faults)
+        self.link = rig.frames
         self.scene = scenario.scene
         self.rig = rig
         self.recorder = recorder
         self.occluders = tuple(occluders)
         self.channels = channels  # records the rendered frames as images at its own rate
-        rig.controller.camera = CameraInput(self.link, MarkerTracker(model))
 
     def step(self, now: float) -> None:
         """Render the frame due at `now` (if any) and deliver what the latency lets through."""

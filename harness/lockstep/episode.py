@@ -37,7 +37,7 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
     `run.mcap` is written there with endoscope images at `record_images` Hz (0: none), its
     `/events` as they happen, and every message also goes to `live` (a viewer) when given;
     `profile` times the parts of every tick (`Rig.profile`)."""
-    rig = build_rig(scenario, seed, task.start_joints())
+    rig = build_rig(scenario, seed, task.start_joints(), task=task.bench())
     recorder = Recorder(out_dir / RECORDING, live=live) if out_dir is not None else None
     log = EventLog(rig, recorder) if recorder is not None else None
     try:

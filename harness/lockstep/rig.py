@@ -2,7 +2,9 @@
 
 Assembly only: one pybullet world with both PSMs, each behind its own python-can
 bus (in-process); one TCP server per sigma.7 on 127.0.0.1 with the controller's real
-`Sigma7Client` connected to it; the controller built exactly as the lab builds it.
+`Sigma7Client` connected to it; the endoscope's delayed feed; the controller built exactly
+as the lab builds it, by `controller.system.build_system` from a bench that describes
+these devices and what the scenario and the task add (`harness.lockstep.scenario_bench`).
 `Rig.tick(now, period, hands)` advances every part by one lock-step tick.
 """
 from __future__ import annotations
@@ -17,9 +19,10 @@ import numpy as np
 
 from controller import kinematics
 from controller.alignment import aligned_master_rotation
-from controller.assembly import build_controller
-from controller.bench import PAIRS, BenchConfig, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, TeleopSettings
+from controller.bench import PAIRS, BenchConfig, BenchError, CanBusConfig, PsmCanConfig, Sigma7TcpMaster, TeleopSettings
 from controller.controller import Controller
+from controller.system import build_system
+from controller.workers import LOCKSTEP
 from firmware_io.clock import SimulatedClock
 from firmware_io.psm_bus import PsmClient
 from firmware_io.sigma7 import Buttons, Sigma7Client, Sigma7State
@@ -28,6 +31,9 @@ from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
+from harness.exit_status import BadInput
+from harness.lockstep.camera_link import DelayedFrames
+from harness.lockstep.scenario_bench import TaskBench, in_camera, scenario_bench
 from harness.lockstep.settings import ScenarioBase
 
 #: the arms, in the order of `controller.bench.PAIRS` (right hand: PSM1, left hand: PSM2)
@@ -95,7 +101,9 @@ class Rig:
     psm_clients: dict[int, PsmClient]
     device_buses: list[can.BusABC]
     controller: Controller
-    resources: ExitStack
+    resources: ExitStack  # everything opened, the emulators included: `close` closes it
+    bench: BenchConfig  # what the controller was built from
+    frames: DelayedFrames | None = None  # the endoscope's feed, with the scenario's endoscope
     impaired_buses: list[ImpairedBus] = field(default_factory=list)
     profile: TickProfile | None = None
 
@@ -128,59 +136,77 @@ class Rig:
         return self.emulated_psms[arm].tool_pose_world()
 
     def close(self) -> None:
-        self.resources.close()  # the controller's clients and buses
-        for server in self.servers.values():
-            server.close()
-        for bus in self.device_buses:
-            bus.shutdown()
-        self.world.close()
+        """The controller (its clients, buses and workers' threads), then the emulators."""
+        self.resources.close()
 
 
 def build_rig(
-    scenario: ScenarioBase, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep"
+    scenario: ScenarioBase, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep",
+    task: TaskBench | None = None,
 ) -> Rig:
-    """Start every emulator, then build the controller from a bench file that points at them.
+    """Start every emulator, then build the controller from a bench that points at them.
 
     The joint buses are python-can buses of `bus_interface`: the in-process lock-step bus
     by default (firmware_io/lockstep_bus.py: python-can's `virtual` semantics without its
     per-frame deep copy), or `virtual` itself; both carry the same bytes.
 
-    The controller is built by `controller.assembly.build_controller`, the same path the lab
-    takes with its own bench file: only the addresses and the bus interface differ.
+    The controller is built by `controller.system.build_system`, the path the lab takes with
+    its own bench file: the bench names the emulators' addresses and the bus interface, and
+    adds the endoscope when the scenario has it (fed by `Rig.frames`) and what `task` asks
+    (C-IAC on the task's numbers, a recogniser; without `task`, traditional teleoperation).
+    Marker tracking and the forward pass run in worker threads whose results count at their
+    arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
     """
     clock = SimulatedClock()
     scene = scenario.scene
-    world = PsmWorld(scene)
     emulated, device_buses, impaired, servers = {}, [], [], {}
     masters, psms = {}, {}
     run_id = next(_channel_ids)
-    for arm, (side, name) in PAIRS.items():
-        channel = f"ciac-run{run_id}-psm{arm}"
-        device_bus = can.Bus(interface=bus_interface, channel=channel, fd=True)
-        device_buses.append(device_bus)
-        stretch = CableStretch(CableStretchConfig(seed=seed * 10 + arm))
-        emulated[arm] = EmulatedPsm(world, arm, device_bus, cable_stretch=stretch)
-        emulated[arm].reset_joints(start_joints[arm], jaw=0.3)
-        server = EmulatedSigma7Server(impairment=scenario.links.sigma7, seed=seed * 10 + arm)
-        host, port = server.start()
-        servers[arm] = server
-        masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port, watchdog=scenario.controller.watchdog)
-        T_camera_psm = np.linalg.inv(scene.T_world_camera) @ scene.T_world_psm(arm)
-        psms[name] = PsmCanConfig(backend="psm-can", bus=CanBusConfig(interface=bus_interface, channel=channel, fd=True),
-                                  R_camera_psm=T_camera_psm[:3, :3].tolist())
-    bench = BenchConfig(name=scenario.name, masters=masters, psms=psms, teleop=TeleopSettings(
-        scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
+    with ExitStack() as opened:  # closed in reverse: the controller, the servers and buses, the world
+        world = PsmWorld(scene)
+        opened.callback(world.close)
+        for arm, (side, name) in PAIRS.items():
+            channel = f"ciac-run{run_id}-psm{arm}"
+            device_bus = can.Bus(interface=bus_interface, channel=channel, fd=True)
+            opened.callback(device_bus.shutdown)
+            device_buses.append(device_bus)
+            stretch = CableStretch(CableStretchConfig(seed=seed * 10 + arm))
+            emulated[arm] = EmulatedPsm(world, arm, device_bus, cable_stretch=stretch)
+            emulated[arm].reset_joints(start_joints[arm], jaw=0.3)
+            server = EmulatedSigma7Server(impairment=scenario.links.sigma7, seed=seed * 10 + arm)
+            host, port = server.start()
+            opened.callback(server.close)
+            servers[arm] = server
+            masters[side] = Sigma7TcpMaster(backend="sigma7-tcp", host=host, port=port,
+                                            watchdog=scenario.controller.watchdog)
+            psms[name] = PsmCanConfig(backend="psm-can", bus=CanBusConfig(interface=bus_interface, channel=channel,
+                                                                          fd=True),
+                                      T_camera_psm=in_camera(scenario, scene.T_world_psm(arm)))
+        devices = BenchConfig(name=scenario.name, masters=masters, psms=psms, teleop=TeleopSettings(
+            scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
+        if task is None:
+            bench = scenario_bench(scenario, devices)
+        else:  # the task section only with C-IAC: nothing else in the controller reads it
+            bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model)
+        frames = DelayedFrames(scenario.endoscope.latency, seed=seed) if bench.camera is not None else None
 
-    def wrap_bus(arm: int, bus: can.BusABC) -> can.BusABC:
-        if scenario.links.bus == LinkImpairment(delay=0.0):
-            return bus
-        impaired.append(ImpairedBus(bus, clock, tx=scenario.links.bus, rx=scenario.links.bus, seed=seed * 10 + arm))
-        return impaired[-1]
+        def wrap_bus(arm: int, bus: can.BusABC) -> can.BusABC:
+            if scenario.links.bus == LinkImpairment(delay=0.0):
+                return bus
+            impaired.append(ImpairedBus(bus, clock, tx=scenario.links.bus, rx=scenario.links.bus,
+                                        seed=seed * 10 + arm))
+            return impaired[-1]
 
-    resources = ExitStack()
-    controller = build_controller(bench, clock, resources, wrap_bus)
-    for server in servers.values():
-        server.accept()
+        try:
+            controller = build_system(bench, clock, opened, wrap_bus, frame_source=frames,
+                                      surgemes=task.surgemes if task is not None else None,
+                                      vision=LOCKSTEP, recognition=LOCKSTEP)
+        except BenchError as error:  # what the scenario and the task ask cannot be built (a model that does not fit)
+            raise BadInput(f"scenario {scenario.name}: {error}") from None
+        for server in servers.values():
+            server.accept()
+        resources = opened.pop_all()
     clients = {arm: link.master for arm, link in controller.links.items()}
     psm_clients = {arm: link.psm for arm, link in controller.links.items()}
-    return Rig(clock, world, emulated, servers, clients, psm_clients, device_buses, controller, resources, impaired)
+    return Rig(clock, world, emulated, servers, clients, psm_clients, device_buses, controller, resources, bench,
+               frames, impaired)

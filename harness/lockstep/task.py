@@ -16,6 +16,7 @@ import numpy as np
 from firmware_io.sigma7 import Sigma7State
 from harness.emulators.endoscope import Occluder, SceneOccluder
 from harness.lockstep.rig import Rig, TickProfile
+from harness.lockstep.scenario_bench import TaskBench
 from harness.recording import Recorder
 
 if TYPE_CHECKING:
@@ -60,9 +61,13 @@ class Task(Protocol[V, R]):
     def start_joints(self) -> dict[int, np.ndarray]:
         """Per arm, the joints the emulated PSMs start at."""
 
+    def bench(self) -> TaskBench:
+        """What the rig's controller is built with besides the scenario's devices: C-IAC on
+        the task's numbers or not, a recogniser, C-IAC's surgeme source."""
+
     def reset(self, rig: Rig) -> Sequence[Occluder | SceneOccluder]:
-        """Build the operator and whatever else needs the rig (C-IAC, the needle); returns
-        what the endoscope draws into every frame besides the scene."""
+        """Build whatever needs the rig (the operator's hands aligned with the tools, the
+        needle); returns what the endoscope draws into every frame besides the scene."""
 
     def describe(self) -> str:
         """The run as the `run_start` event tells it."""

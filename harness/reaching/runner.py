@@ -18,10 +18,10 @@ from controller.registration import keydot_in_psm1
 from controller.teleop import R_CAMERA_MASTER
 from firmware_io.sigma7 import Sigma7State
 from harness.foxglove_channels import RunChannels
-from harness.lockstep.ciac_wiring import psm1_ciac
 from harness.lockstep.episode import run_episode
 from harness.lockstep.records import record_arms, record_ciac
 from harness.lockstep.rig import Rig, TickProfile, aim_joints, aligned_hands, hand_state
+from harness.lockstep.scenario_bench import TaskBench, TaskNumbers
 from harness.lockstep.settings import ScenarioBase
 from harness.lockstep.task import Episode, TickHook
 from harness.reaching.experimenter import ReachingExperimenter
@@ -119,7 +119,7 @@ def _goals(scenario: ScenarioBase) -> tuple[list[Goal], list[tuple[int, float]]]
 
 class ReachingRun:
     """The target-reaching `Task` (harness.lockstep.task): one operator hand on PSM1, the
-    experimenter, the reach tracker. The display shows PSM1's true tip."""
+    experimenter (C-IAC's surgeme source), the reach tracker. The display shows PSM1's true tip."""
 
     def __init__(self, scenario: ScenarioBase, seed: int, controller: str = "traditional") -> None:
         if controller not in ("traditional", "ciac"):
@@ -132,22 +132,26 @@ class ReachingRun:
         self.finish_tips: dict[int, np.ndarray] = {}
         self._tip = self.start_world
         self._position = np.zeros(3)
+        R_world_hand = scenario.scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
+        self.operator = ReachingOperator(scenario.operator, R_world_hand, scenario.controller.scale, self.goals,
+                                         hand_origin=np.zeros(3), R_world_view=scenario.scene.T_world_camera[:3, :3],
+                                         seed=seed)
+        self.experimenter = ReachingExperimenter(self.operator, {index for index, _ in self.timed})
 
     def start_joints(self) -> dict[int, np.ndarray]:
         return self.joints
 
-    def reset(self, rig: Rig) -> Sequence:
+    def bench(self) -> TaskBench:
+        """C-IAC (with `controller` ciac) on the entry points at the scenario's heights, its
+        surgeme from the experimenter's console."""
         scenario = self.scenario
+        numbers = TaskNumbers(_entry_points_task(scenario), scenario.ciac.positioning_height,
+                              scenario.ciac.handoff_height, len(scenario.task.distances))
+        return TaskBench(numbers, ciac=self.controller == "ciac", surgemes=self.experimenter)
+
+    def reset(self, rig: Rig) -> Sequence:
         self.rig = rig
-        R_world_hand = scenario.scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
-        self.operator = ReachingOperator(scenario.operator, R_world_hand, scenario.controller.scale, self.goals,
-                                         hand_origin=np.zeros(3), R_world_view=scenario.scene.T_world_camera[:3, :3],
-                                         seed=self.seed)
-        self.experimenter = ReachingExperimenter(self.operator, {index for index, _ in self.timed})
-        if self.controller == "ciac":
-            self.experimenter.assistance = rig.controller.assistance[1] = psm1_ciac(
-                scenario, rig, self.experimenter, _entry_points_task(scenario), scenario.ciac.positioning_height,
-                scenario.ciac.handoff_height)
+        self.experimenter.assistance = rig.controller.assistance.get(1)  # the trial button presses it
         rotations = aligned_hands(rig, self.joints)
         self._rotation = rotations[1]
         self._idle_hand = hand_state(np.zeros(3), np.zeros(3), rotation=rotations[2])

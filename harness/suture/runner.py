@@ -28,10 +28,11 @@ from harness.foxglove_channels import RunChannels
 from harness.lockstep.episode import run_episode
 from harness.lockstep.records import record_arms, record_ciac
 from harness.lockstep.rig import ARMS, Rig, aim_joints, aligned_hands
+from harness.lockstep.scenario_bench import TaskBench
 from harness.lockstep.settings import ScenarioBase
 from harness.lockstep.task import Episode, TickHook
 from harness.recording import Mirror, Recorder
-from harness.suture.assist import GroundTruthSurgemes, load_recogniser, suture_ciac
+from harness.suture.assist import GroundTruthSurgemes, suture_numbers
 from harness.suture.metrics import online_accuracy, perpendicularity_deg, stats, surgeme_times, throw_times
 from harness.suture.needle import Needle
 from harness.suture.needle_view import NeedleView
@@ -136,24 +137,27 @@ class SutureRun:
         self.lambdas: list[float] = []
         self.rows: list[np.ndarray] = []
         self._throw_seen = 1
+        self._truth = GroundTruthSurgemes()
 
     def start_joints(self) -> dict[int, np.ndarray]:
         return self.joints
+
+    def bench(self) -> TaskBench:
+        """C-IAC (with `controller` ciac) on the throws and the needle's heights; the recogniser
+        with a model (C-IAC follows it), else C-IAC follows the operator's ground truth."""
+        return TaskBench(suture_numbers(self.world, self.n_throws), ciac=self.controller == "ciac", model=self.model,
+                         surgemes=self._truth if self.model is None else None)
 
     def reset(self, rig: Rig) -> Sequence:
         scenario, world = self.scenario, self.world
         scene = scenario.scene
         self.rig = rig
         R_world_hand = scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
-        self.operator = SutureOperator(self.level, world, R_world_hand, scene.T_world_camera[:3, :3],
-                                       scenario.controller.scale, self.n_throws, self.seed,
-                                       aligned_hands(rig, self.joints), assisted=self.controller == "ciac")
-        self.recogniser = load_recogniser(self.model) if self.model is not None else None
-        rig.controller.recogniser = self.recogniser
-        source = self.recogniser if self.recogniser is not None else GroundTruthSurgemes(self.operator)
-        self.assist = None
-        if self.controller == "ciac":
-            self.assist = rig.controller.assistance[1] = suture_ciac(scenario, world, rig, source)
+        self.operator = self._truth.operator = SutureOperator(
+            self.level, world, R_world_hand, scene.T_world_camera[:3, :3], scenario.controller.scale, self.n_throws,
+            self.seed, aligned_hands(rig, self.joints), assisted=self.controller == "ciac")
+        self.recogniser = rig.controller.recogniser
+        self.assist = rig.controller.assistance.get(1)
         self.needle = Needle(world.needle, world.T_task_world, world.throws[0].entry, scenario.task.grasp_distance)
         self.needle.T_world_needle = rig.T_world_tip(self.needle.holder)  # in the CHENA for the frames before its first update
         return [NeedleView(self.needle)]
