@@ -5,6 +5,7 @@ import pytest
 
 from harness.lockstep.episode import run_episode
 from harness.lockstep.rig import aligned_hands, hand_state
+from harness.lockstep.scenario_bench import TaskBench
 from harness.lockstep.task import Episode
 from harness.reaching.runner import _start_joints, _to_world
 from harness.scenarios import Scenario, load_scenario
@@ -26,6 +27,9 @@ class StillHands:
 
     def start_joints(self):
         return self.joints
+
+    def bench(self):
+        return TaskBench()  # traditional teleoperation
 
     def reset(self, rig):
         rotations = aligned_hands(rig, self.joints)

@@ -142,7 +142,7 @@ class Rig:
 
 def build_rig(
     scenario: ScenarioBase, seed: int, start_joints: dict[int, np.ndarray], bus_interface: str = "ciac-lockstep",
-    task: TaskBench | None = None,
+    task: TaskBench = TaskBench(),
 ) -> Rig:
     """Start every emulator, then build the controller from a bench that points at them.
 
@@ -153,7 +153,7 @@ def build_rig(
     The controller is built by `controller.system.build_system`, the path the lab takes with
     its own bench file: the bench names the emulators' addresses and the bus interface, and
     adds the endoscope when the scenario has it (fed by `Rig.frames`) and what `task` asks
-    (C-IAC on the task's numbers, a recogniser; without `task`, traditional teleoperation).
+    (C-IAC on the task's numbers, a recogniser; by default, traditional teleoperation).
     Marker tracking and the forward pass run in worker threads whose results count at their
     arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
     """
@@ -184,10 +184,8 @@ def build_rig(
                                       T_camera_psm=in_camera(scenario, scene.T_world_psm(arm)))
         devices = BenchConfig(name=scenario.name, masters=masters, psms=psms, teleop=TeleopSettings(
             scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
-        if task is None:
-            bench = scenario_bench(scenario, devices)
-        else:  # the task section only with C-IAC: nothing else in the controller reads it
-            bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model)
+        # the task section only with C-IAC: nothing else in the controller reads it
+        bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model)
         frames = DelayedFrames(scenario.endoscope.latency, seed=seed) if bench.camera is not None else None
 
         def wrap_bus(arm: int, bus: can.BusABC) -> can.BusABC:
@@ -198,8 +196,7 @@ def build_rig(
             return impaired[-1]
 
         try:
-            controller = build_system(bench, clock, opened, wrap_bus, frame_source=frames,
-                                      surgemes=task.surgemes if task is not None else None,
+            controller = build_system(bench, clock, opened, wrap_bus, frame_source=frames, surgemes=task.surgemes,
                                       vision=LOCKSTEP, recognition=LOCKSTEP)
         except BenchError as error:  # what the scenario and the task ask cannot be built (a model that does not fit)
             raise BadInput(f"scenario {scenario.name}: {error}") from None

@@ -55,11 +55,12 @@ class TaskNumbers:
 
 @dataclass(frozen=True)
 class TaskBench:
-    """What a task asks of the controller the rig builds: its numbers, C-IAC or not, a
-    recogniser's model file, and C-IAC's surgeme source when it is not the recogniser
-    (the experimenter's console, the operator's ground truth)."""
+    """What a task asks of the controller the rig builds: its numbers (which C-IAC needs),
+    C-IAC or not, a recogniser's model file, and C-IAC's surgeme source when it is not the
+    recogniser (the experimenter's console, the operator's ground truth). The default:
+    traditional teleoperation."""
 
-    numbers: TaskNumbers
+    numbers: TaskNumbers | None = None
     ciac: bool = False
     model: Path | None = None
     surgemes: SurgemeSource | None = None
