@@ -213,3 +213,24 @@ def test_what_cannot_be_built_is_a_bench_error(tmp_path):
         data["camera"]["source"] = str(tmp_path / "no-such-video.mp4")
         with pytest.raises(DeviceOpenError, match=r"^camera: cv2.VideoCapture could not open .*no-such-video.mp4"):
             build_system(BenchConfig.model_validate(data), SimulatedClock(), stack)
+
+
+def test_emulates_ports_file_carries_the_sections_the_rig_builds_its_controller_from(tmp_path):
+    from controller.bench import load_bench
+    from harness.emulate_bench import suture_bench_text
+    from harness.lockstep.camera_link import endoscope_model
+
+    scenario = load_scenario("four-throw-suture")
+    task = SutureRun(scenario, 1, "ciac", model=MODEL)
+    rig = build_rig(scenario, 1, task.start_joints(), task=task.bench())
+    rig.close()
+    url = "http://127.0.0.1:8090/endoscope.mjpg"
+    ports_file = tmp_path / "B.yaml"
+    ports_file.write_text(suture_bench_text(rig.bench, scenario, task.world, endoscope_model(scenario.endoscope), url,
+                                            MODEL, 20.0, True, "a test"))
+    written = load_bench(ports_file)
+    assert written.camera == rig.bench.camera.model_copy(update={"source": url, "api": "ffmpeg"})
+    assert rig.bench.camera.source == "lockstep"
+    assert (written.task, written.ciac, written.recognition) == (rig.bench.task, rig.bench.ciac, rig.bench.recognition)
+    assert (written.masters, written.psms, written.teleop) == (rig.bench.masters, rig.bench.psms, rig.bench.teleop)
+    assert written.ciac.frame_timeout == 0.1 and written.ciac.confidence == "beta" and written.task.throws == 4

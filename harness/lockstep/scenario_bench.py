@@ -6,8 +6,9 @@ add as a bench (`controller.bench.BenchConfig`), and the production code builds 
 does for the dry run and the lab. `scenario_bench` writes those sections:
 
 - `camera` (with the endoscope): its calibration (`endoscope_model`, unless the caller
-  renders with another), its rate and PSM1 in the camera, from the scene; in lock-step the source is `LOCKSTEP_SOURCE`, a placeholder,
-  since the rig hands the controller its delayed frames;
+  renders with another), its rate and PSM1 in the camera, from the scene; in lock-step
+  the source is `LOCKSTEP_SOURCE`, a placeholder, since the rig hands the controller its
+  delayed frames;
 - `task`: the board in the camera, the task's entry points and heights, its throws
   (`TaskNumbers`: the task knows them, target reaching from its line, the suture from
   its needle);
@@ -39,6 +40,8 @@ from harness.schema import describe_validation_error
 LOCKSTEP_SOURCE = "lockstep"
 #: a camera frame older than this turns autonomy off (`ciac.frame_timeout`, Beta confidence only), s
 FRAME_TIMEOUT = 0.1
+#: the sections that `scenario_bench` writes (those of `devices` are left out)
+SYSTEM_SECTIONS = ("camera", "task", "ciac", "recognition")
 #: the scenario's `ciac` settings that the `task` section carries (the task gives the first two)
 TASK_HEIGHTS = ("positioning_height", "handoff_height", "pull_height")
 
@@ -84,7 +87,7 @@ def scenario_bench(
     model: Path | None = None, model_rate_hz: float | None = None, camera_source: str = LOCKSTEP_SOURCE,
     camera_api: str = "any", camera: CameraModel | None = None,
 ) -> BenchConfig:
-    """`devices` (masters, PSMs, teleoperation) with the sections `scenario` and the task describe.
+    """`devices` (its masters, PSMs and teleoperation) with the sections `scenario` and the task describe.
 
     The camera section comes with the scenario's endoscope (`camera`: its calibration, by
     default `endoscope_model`'s); `task` with its numbers; `ciac`
@@ -120,7 +123,7 @@ def scenario_bench(
         sections["recognition"] = {
             "model": str(model), "ema_window": post.ema_window, "threshold": post.threshold,
             "rate_hz": model_rate_hz if model_rate_hz is not None else _model_rate_hz(model)}
-    data = {**devices.model_dump(mode="json", exclude_none=True), **sections}
+    data = {**devices.model_dump(mode="json", exclude_none=True, exclude=set(SYSTEM_SECTIONS)), **sections}
     try:
         return BenchConfig.model_validate(data)
     except ValidationError as error:
