@@ -23,10 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_io.endoscope import CameraModel
-from harness.emulators.endoscope import EmulatedEndoscope, ScenePoses
+from harness.emulators.endoscope import ScenePoses
 from harness.emulators.endoscope_faults import FaultyEndoscope, ImagePolygon
 from harness.emulators.mjpeg import MjpegServer
-from harness.scenarios import Scenario
 from harness.suture.needle_view import NeedleView
 
 
@@ -47,16 +46,6 @@ class NeedleArc:
 
     def body_task(self) -> np.ndarray:
         return self.body
-
-
-def scenario_endoscope(scenario: Scenario, seed: int) -> tuple[CameraModel, FaultyEndoscope]:
-    """The camera model and the faulty endoscope of a scenario (as the lock-step camera builds them)."""
-    settings = scenario.endoscope
-    model = CameraModel()
-    if (settings.width, settings.height) != (model.width, model.height):
-        model = model.scaled(settings.width, settings.height)
-    config = settings.camera.model_copy(update={"seed": seed})
-    return model, FaultyEndoscope(EmulatedEndoscope(model, scenario.scene.T_world_camera, config), settings.faults)
 
 
 #: what `EndoscopeStream.occlude` takes: the whole view covered, or nothing added

@@ -37,7 +37,8 @@ from firmware_io.clock import Clock
 from firmware_io.sigma7 import Sigma7State
 from harness.atomic import write_atomic
 from harness.emulate import EmulatedDvrk, EmulatePorts, aligned_rotations
-from harness.emulate_camera import EndoscopeStream, Snapshot, scenario_endoscope
+from harness.emulate_camera import EndoscopeStream, Snapshot
+from harness.lockstep.camera_link import endoscope_model, scenario_endoscope
 from harness.emulators.endoscope import ScenePoses
 from harness.emulators.latency import DelayLine, LinkImpairment
 from harness.emulators.mjpeg import MjpegServer
@@ -79,7 +80,7 @@ class WallClockSuture:
                              task.grasp_distance)
         self.needle.T_world_needle = self.dvrk.psms[1].tool_pose_world()
         self.display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
-        self.camera_model, endoscope = scenario_endoscope(scenario, seed)
+        self.camera_model, endoscope = endoscope_model(scenario.endoscope), scenario_endoscope(scenario, seed)
         self._camera_port = ports.camera
         self._endoscope = endoscope
         self.camera: EndoscopeStream | None = None

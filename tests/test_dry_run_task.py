@@ -12,7 +12,8 @@ import pytest
 from controller.surgeme import Surgeme
 from controller.vision import MarkerTracker
 from harness.dry_run_task import TaskWatch
-from harness.emulate_camera import EndoscopeStream, scenario_endoscope
+from harness.emulate_camera import EndoscopeStream
+from harness.lockstep.camera_link import endoscope_model, scenario_endoscope
 from harness.emulators.mjpeg import MjpegServer
 from harness.scenarios import load_scenario
 from harness.suture.runner import start_joints
@@ -68,7 +69,7 @@ def _scene_poses():
 
 def test_a_full_occlusion_hides_every_marker_until_it_is_switched_off():
     scenario, poses = _scene_poses()
-    model, endoscope = scenario_endoscope(scenario, seed=1)
+    model, endoscope = endoscope_model(scenario.endoscope), scenario_endoscope(scenario, seed=1)
     tracker = MarkerTracker(model)
     with MjpegServer() as server:
         stream = EndoscopeStream(endoscope, server)

@@ -41,7 +41,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from controller.recognition.model import ModelFileError
     from harness.atomic import atomic_folder, write_atomic
     from harness.live import live_view
     from harness.recording import RECORDING
@@ -61,11 +60,8 @@ def main(args: argparse.Namespace) -> int:
             raise BadInput(f"--throws: {error}") from None
     options = {name: getattr(args, name) for name in sorted(kind.options)}
     with live_view(args.live) as live, atomic_folder(out, RECORDING) as folder:
-        try:
-            result = kind.run(scenario, args.seed, controller=args.controller, out_dir=folder,
-                              record_images=args.record_images, live=live, **options)
-        except ModelFileError as error:  # the weights, which the flag's header check does not load
-            raise BadInput(f"--model: {error}") from None
+        result = kind.run(scenario, args.seed, controller=args.controller, out_dir=folder,
+                          record_images=args.record_images, live=live, **options)
         result = dataclasses.replace(result, recording=str(out / RECORDING))  # where the folder goes
         kind.write_report(result, folder)
     print(kind.result_table(result))

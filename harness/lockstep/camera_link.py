@@ -35,6 +35,15 @@ def endoscope_model(settings: EndoscopeSettings) -> CameraModel:
     return model
 
 
+def scenario_endoscope(scenario: ScenarioBase, seed: int) -> FaultyEndoscope:
+    """The scenario's emulated endoscope with its feed faults, its sensor noise seeded by `seed`;
+    the lock-step camera and the wall-clock emulate both render through it."""
+    settings = scenario.endoscope
+    config = settings.camera.model_copy(update={"seed": seed})
+    return FaultyEndoscope(EmulatedEndoscope(endoscope_model(settings), scenario.scene.T_world_camera, config),
+                           settings.faults)
+
+
 class DelayedFrames:
     """Frames pushed at capture time, readable `impairment.delay` later (drops and jitter too)."""
 
@@ -60,12 +69,9 @@ class LockstepCamera:
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None) -> None:
-        settings = scenario.endoscope
         if rig.frames is None:
             raise ValueError(f"scenario {scenario.name}: the endoscope is not enabled, the rig has no camera feed")
-        config = settings.camera.model_copy(update={"seed": seed})
-        self.endoscope = FaultyEndoscope(EmulatedEndoscope(endoscope_model(settings), scenario.scene.T_world_camera,
-                                                           config), settings.faults)
+        self.endoscope = scenario_endoscope(scenario, seed)
         self.link = rig.frames
         self.scene = scenario.scene
         self.rig = rig
