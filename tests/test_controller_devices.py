@@ -20,7 +20,7 @@ from firmware_io.sigma7_frames import Buttons
 from harness.emulators.sigma7 import settle
 from harness.fuzzing.controller_bed import ControllerBed
 from harness.lockstep.rig import aim_joints
-from tests.test_controller_faults_support import FakeMaster, FakePsm
+from test_controller_faults_support import FakeMaster, FakePsm
 
 ARM = 1
 

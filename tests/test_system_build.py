@@ -26,7 +26,7 @@ from harness.reaching.runner import ReachingRun
 from harness.scenarios import load_scenario
 from harness.suture.runner import SutureRun
 from harness.suture.world import PRESS
-from tests.test_bench_sections import MODEL, system_bench
+from test_bench_sections import MODEL, system_bench
 
 _channels = itertools.count()
 

@@ -13,8 +13,8 @@ from controller.workers import INLINE, LOCKSTEP, Processing, Worker
 from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
 from harness.suture.runner import run_suture
-from tests.test_bench_sections import MODEL
-from tests.test_suture_run import QUICK, _scenario
+from test_bench_sections import MODEL
+from test_suture_run import QUICK, _scenario
 
 
 class Workers:
