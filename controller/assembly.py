@@ -16,6 +16,7 @@ from controller.controller import Controller
 from controller.device_registry import Opening, open_device
 from controller.safety import ArmSupervisor
 from controller.teleop import TeleopMapping
+from controller.workers import INLINE, Processing
 from firmware_io.clock import Clock
 
 
@@ -24,12 +25,15 @@ def build_controller(
     clock: Clock,
     resources: ExitStack | None = None,
     wrap_bus: Callable[[int, can.BusABC], can.BusABC] | None = None,
+    vision: Processing = INLINE,
+    recognition: Processing = INLINE,
 ) -> Controller:
     """Open every device of `bench` on `clock` and return the controller that drives them.
 
     The opened links are closed again if any device fails to open; on success they
     belong to `resources` (closed when it closes) or, without it, to the process.
-    `wrap_bus(arm, bus)` may put a harness shim (latency, loss) around a PSM's bus.
+    `wrap_bus(arm, bus)` may put a harness shim (latency, loss) around a PSM's bus; `vision` and
+    `recognition` say how the controller's workers deliver (controller.workers).
     """
     with ExitStack() as opened:
         ctx = Opening(clock, opened, wrap_bus)
@@ -44,7 +48,7 @@ def build_controller(
                 mapping=TeleopMapping(R_psm_camera, bench.teleop.scale),
                 supervisor=ArmSupervisor(arm, master_config.watchdog, bench.teleop.heartbeat_timeout),
             ))
-        controller = Controller(links)
+        controller = Controller(links, vision=vision, recognition=recognition)
         owned = opened.pop_all()
     if resources is not None:
         resources.enter_context(owned)

@@ -317,7 +317,7 @@ class Controller:
 
     def _home(self, now: float, link: ArmLink) -> None:
         """Take fresh measured joints as the setpoint to hold; FAULT if they are not valid."""
-        if link.psm.state_age() > link.supervisor.state_timeout:
+        if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # no joint state since the arm enabled yet (the supervisor times this out)
         js = link.psm.measured_js()
         values = [*js.position.tolist(), float(js.jaw)]
@@ -329,7 +329,7 @@ class Controller:
         link.tracking.reset()
 
     def _check_tracking(self, now: float, link: ArmLink) -> None:
-        if link.psm.state_age() > link.supervisor.state_timeout:
+        if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # the supervisor faults missing feedback on its own
         measured = link.psm.measured_js().position.tolist()
         problem = link.tracking.check(now, link.command.values, measured)

@@ -109,13 +109,12 @@ def build_system(
     if bench.ciac is not None and bench.recognition is None and surgemes is None:
         raise BenchError("ciac: C-IAC needs a surgeme source: a recognition section (or the caller's own source)")
     with ExitStack() as opened:
-        controller = build_controller(bench, clock, opened, wrap_bus)
-        controller.vision_processing, controller.recognition_processing = vision, recognition
+        # the slow parts (the model, torch, the camera) before the links open: no backlog piles up behind them
+        recogniser = _recogniser(bench) if bench.recognition is not None else None
+        camera = _camera(bench, clock, opened, frame_source) if bench.camera is not None else None
+        controller = build_controller(bench, clock, opened, wrap_bus, vision, recognition)
         opened.callback(controller.close)
-        if bench.camera is not None:
-            controller.camera = _camera(bench, clock, opened, frame_source)
-        if bench.recognition is not None:
-            controller.recogniser = _recogniser(bench)
+        controller.camera, controller.recogniser = camera, recogniser
         if bench.ciac is not None:
             source = surgemes if surgemes is not None else controller.recogniser
             controller.assistance[1] = psm1_assistance(bench, controller, source)

@@ -9,6 +9,7 @@ The counters are what the dry run reports.
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 
 from controller.vision import MarkerTracker, VisionResult
@@ -19,12 +20,12 @@ from firmware_io.endoscope import Frame
 @dataclass
 class VisionCounters:
     """Frames received from the source, tracked (their results reached the tick), dropped
-    unprocessed, and each result's capture-to-tick latency, s."""
+    unprocessed, and each result's capture-to-tick latency, s (8 bytes a frame: 0.9 MB an hour at 30 Hz)."""
 
     received: int = 0
     processed: int = 0
     dropped: int = 0
-    latency: list[float] = field(default_factory=list)
+    latency: array = field(default_factory=lambda: array("d"))
 
 
 class VisionWorker:

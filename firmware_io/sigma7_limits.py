@@ -54,13 +54,18 @@ def force_violation(values: tuple[float, ...] | list[float]) -> tuple[str, str] 
     return None
 
 
+def beyond_stops(position) -> bool:
+    """Whether a handle position (3 numbers, m) leaves the mechanism's range (+-POSITION_LIMIT per axis)."""
+    return max(abs(position[0]), abs(position[1]), abs(position[2])) > POSITION_LIMIT
+
+
 def state_violation(values: tuple[float, ...] | list[float]) -> tuple[str, str] | None:
     """(reason, sentence) for STATE values (position 3, rotation 9, velocity 3, angular velocity 3,
     gripper angle, gripper velocity) outside what a sigma.7 can report, else None.
 
     The values must be finite (the caller checks that first, under its own reason).
     """
-    if max(abs(values[0]), abs(values[1]), abs(values[2])) > POSITION_LIMIT:
+    if beyond_stops(values):
         return "position_out_of_range", f"position {list(values[0:3])} m leaves +-{POSITION_LIMIT} m"
     speed, spin = math.hypot(*values[12:15]), math.hypot(*values[15:18])
     if speed > MAX_LINEAR_VELOCITY:

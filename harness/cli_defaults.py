@@ -23,3 +23,9 @@ FOXGLOVE_HAND = "foxglove"
 #: what `--cluster` takes, for every command that runs jobs (harness.jobs)
 CLUSTER_HELP = ("run the jobs on a Dask cluster: a scheduler ADDRESS (tcp://HOST:PORT) or local[:N] "
                 "(N worker processes on 127.0.0.1); needs the 'cluster' extra; overrides --jobs")
+
+
+def timeline_beside(bench_file: Path) -> Path:
+    """Where `emulate --scenario` writes its surgeme timeline by default and the dry run looks
+    for it: beside the bench file, as NAME.timeline.json."""
+    return bench_file.with_name(bench_file.stem + ".timeline.json")

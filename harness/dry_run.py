@@ -60,7 +60,7 @@ from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.psm_bus import PsmNotReady
 from harness.atomic import write_atomic
 from harness.controller_view import ControllerView
-from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE
+from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE, timeline_beside
 from harness.dry_run_task import TaskWatch, load_timeline
 from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
 from harness.exit_status import BadInput, ExitStatus
@@ -149,7 +149,6 @@ class DryRun:
         self.update_s = array("d")  # 8 bytes a tick, no float object kept
         self.stop = threading.Event()
         self.stopped_by: str | None = None
-        self.suture_done_at: float | None = None
         self.at_status: Callable[[], None] | None = None  # the loop's housekeeping: a garbage collection (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
@@ -176,8 +175,7 @@ class DryRun:
         task = self.task
         if task is not None:
             task.tick(now)
-            if task.done and self.suture_done_at is None:
-                self.suture_done_at = now
+            if task.done and not self.stop.is_set():
                 self.say(f"{now:9.3f} s  the throw sequence reports the suture done")
                 self.stop.set()
         self._watch(now)
@@ -346,12 +344,7 @@ def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dic
     }
 
 
-TIMING_KEYS = ("ticks", "overrun_fraction", "update_p50_us", "update_p99_us", "update_max_us",
-               "vision_frames_received", "vision_frames_processed", "vision_latency_p99_ms",
-               "recognition_steps", "recognition_steps_missed")
-
-
-def _task_report(figures: dict) -> list[str]:
+def _task_report(figures: dict, timing: dict) -> list[str]:
     lines = []
     if figures.get("throw_sequence") is not None:
         done = "the suture done" if figures["suture_done"] else "the suture not done"
@@ -366,12 +359,12 @@ def _task_report(figures: dict) -> list[str]:
                      f"{[round(v, 3) for v in lam['axis_mean']]}, at floor {[round(v, 3) for v in lam['axis_at_floor']]}")
     if figures.get("online_accuracy") is not None:
         lines.append(f"online accuracy {figures['online_accuracy']:.3f} over {figures['online_accuracy_scored_s']:.1f} s")
-    lines.append("  ".join(f"{key} {figures[key]:.4g}" if isinstance(figures[key], float) else f"{key} {figures[key]}"
-                           for key in TIMING_KEYS))
+    lines.append("  ".join(f"{key} {value:.4g}" if isinstance(value, float) else f"{key} {value}"
+                           for key, value in timing.items()))
     return lines
 
 
-def _report(figures: dict) -> str:
+def _report(figures: dict, timing: dict) -> str:
     lines = [f"{'':6s} {'supervisor':10s} {'master accepted/missed':>22s} {'max age ms':>10s} "
              f"{'PSM state':>9s} {'fresh ticks':>11s} {'max heartbeat ms':>16s}  rejected"]
     for name, arm in figures["arms"].items():
@@ -385,7 +378,7 @@ def _report(figures: dict) -> str:
                  f"(lateness p99 {figures['late_p99_us']:.0f} us, max {figures['late_max_us']:.0f} us)")
     if figures["controller_events"]:
         lines.append(f"controller events: {figures['controller_events']}")
-    lines += _task_report(figures)
+    lines += _task_report(figures, timing)
     if figures["lost"]:
         lines.append(f"lost: {', '.join(figures['lost'])}")
     return "\n".join(lines)
@@ -411,7 +404,7 @@ def timeline_path(args: argparse.Namespace, bench: Path) -> Path | None:
     """--timeline, or emulate's default beside the bench file (NAME.timeline.json) if it is there."""
     if args.timeline is not None:
         return args.timeline
-    beside = bench.with_name(bench.stem + ".timeline.json")
+    beside = timeline_beside(bench)
     return beside if beside.exists() else None
 
 
@@ -524,10 +517,11 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         timeline_file = timeline_path(args, path)
         timeline = load_timeline(timeline_file) if timeline_file is not None else None
         device_figures = run.figures()
+        timing = timing_figures(pacer, controller, device_figures)
         figures = {"bench": str(path), "duration_s": round(end, 3), "timeline": None if timeline_file is None
                    else str(timeline_file), **pacer.figures(), **device_figures, "stopped_by": stopped_by,
-                   **task.figures(end, timeline, clock_origin), **timing_figures(pacer, controller, device_figures)}
-    print(_report(figures))
+                   **task.figures(end, timeline, clock_origin), **timing}
+    print(_report(figures, timing))
     if args.json:
         write_atomic(args.json, json.dumps(figures, indent=2).encode())
     if stopped_by is not None:

@@ -90,11 +90,10 @@ class TaskWatch:
         if throws is not None:
             if self.own_sequence:
                 throws.update(now, raw)
-            confirmed = throws.confirmed
-            state = (throws.j, None if confirmed is None else int(confirmed), throws.done)
-            if state != self._progress:
-                self._progress = state
-                self.progress.append((now, *state))
+            confirmed, last = throws.confirmed, self._progress
+            if last is None or throws.j != last[0] or confirmed != last[1] or throws.done != last[2]:
+                self._progress = (throws.j, None if confirmed is None else int(confirmed), throws.done)
+                self.progress.append((now, *self._progress))
         if self.assist is not None:
             record = self.assist.record()
             if record:

@@ -46,8 +46,7 @@ from harness.emulators.endoscope_faults import (
 )
 from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.lockstep.rig import aim_joints
-from harness.reaching.runner import PSM2_PARK
-from harness.scene import Scene
+from harness.scene import PARKED_TIPS, Scene
 
 PAPER_MEAN = (0.652, 0.933, 0.843, 2.510, 2.299, 1.238)
 PAPER_STD = (0.997, 0.873, 0.676, 2.727, 1.828, 1.375)
@@ -62,7 +61,7 @@ def view_joints(rng: np.random.Generator, scene: Scene, max_tilt_deg: float = MA
     """Random PSM1 joints with the tip in TIP_BOX, the wrist and roll random, and the keydot
     within `max_tilt_deg` of facing the endoscope (it may still be hidden or cut off)."""
     T_psm1_world = np.linalg.inv(scene.T_world_psm(1))
-    T_camera_psm1 = np.linalg.inv(scene.T_world_camera) @ scene.T_world_psm(1)
+    T_camera_psm1 = scene.T_camera_psm(1)
     while True:
         q = aim_joints((T_psm1_world @ np.append(rng.uniform(*TIP_BOX), 1.0))[:3])
         q[3] = rng.uniform(-np.pi, np.pi)
@@ -78,7 +77,7 @@ def view_joints(rng: np.random.Generator, scene: Scene, max_tilt_deg: float = MA
 
 def park_joints(scene: Scene) -> np.ndarray:
     """PSM2's joints with its tip parked where the runner parks it (in view, clear of PSM1)."""
-    return aim_joints((np.linalg.inv(scene.T_world_psm(2)) @ np.append(PSM2_PARK, 1.0))[:3])
+    return aim_joints((np.linalg.inv(scene.T_world_psm(2)) @ np.append(PARKED_TIPS[2], 1.0))[:3])
 
 
 class _Bed:

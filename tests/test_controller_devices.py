@@ -43,7 +43,7 @@ class Recording:
 
 def test_the_protocols_declare_what_the_lab_clients_and_the_fakes_have():
     assert members(HapticDevice) == {"latest", "poll", "age", "health", "stale", "send_force"}
-    assert members(PsmJoints) == {"robot_state", "poll", "health", "heartbeat_age", "state_age", "measured_js",
+    assert members(PsmJoints) == {"robot_state", "poll", "health", "heartbeat_age", "measured_js",
                                   "measured_cp", "servo_jp", "enable", "disable"}
     clock = SimulatedClock()
     bus = can.Bus(interface="virtual", channel="device-contract", fd=True)
@@ -82,7 +82,7 @@ def test_the_controller_reads_of_its_devices_only_what_the_protocols_declare():
         assert SupervisorState.ENABLED in states and states[-1] is SupervisorState.FAULT
         assert bed.psms[ARM].commands[-1][1] == "DISABLE"
         assert {"poll", "latest", "age", "health"} <= master.read <= members(HapticDevice), master.read
-        assert {"poll", "health", "state_age", "measured_js", "servo_jp", "enable", "disable"} \
+        assert {"poll", "health", "measured_js", "servo_jp", "enable", "disable"} \
             <= psm.read <= members(PsmJoints), psm.read
     finally:
         bed.close()

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from harness.cli_defaults import DEFAULT_PORT, EMULATED_BENCH, FOXGLOVE_HAND, MAX_DURATION
+from harness.cli_defaults import DEFAULT_PORT, EMULATED_BENCH, FOXGLOVE_HAND, MAX_DURATION, timeline_beside
 from harness.cli_types import model_file, output_file
 from harness.exit_status import BadInput
 
@@ -154,7 +154,7 @@ def _serve_suture(args: argparse.Namespace, ports: EmulatePorts, live: LiveView 
     except ModelFileError as error:
         raise BadInput(f"--model: {error}") from None
     skill, controller = args.skill or "expert", args.controller or "ciac"
-    timeline_file = args.timeline or (args.ports_file.with_name(args.ports_file.stem + ".timeline.json")
+    timeline_file = args.timeline or (timeline_beside(args.ports_file)
                                       if args.ports_file is not None else None)
     suture = WallClockSuture(scenario, skill, seed=args.seed, ports=ports, assisted=controller == "ciac",
                              note=lambda text: print(text, flush=True), live=live)

@@ -39,7 +39,7 @@ from firmware_io.sigma7 import (
     state_payload,
 )
 from firmware_io.sigma7_auth import SessionKeys, decode_hello, encode_hello, new_nonce, session_keys
-from firmware_io.sigma7_limits import POSITION_LIMIT
+from firmware_io.sigma7_limits import POSITION_LIMIT, beyond_stops
 from firmware_io.net import is_loopback
 from harness.emulators.latency import DelayLine, LinkImpairment
 
@@ -53,9 +53,9 @@ def at_the_stops(state: Sigma7State) -> tuple[Sigma7State, bool]:
     drifted to 1.00001 m in one study run), so the emulated device applies it here rather
     than send a frame no sigma.7 could.
     """
-    beyond = np.abs(state.position) > POSITION_LIMIT
-    if not beyond.any():
+    if not beyond_stops(state.position):  # the usual frame: no array built
         return state, False
+    beyond = np.abs(state.position) > POSITION_LIMIT
     position = np.clip(state.position, -POSITION_LIMIT, POSITION_LIMIT)
     velocity = np.where(beyond, 0.0, state.linear_velocity)
     return dataclasses.replace(state, position=position, linear_velocity=velocity), True

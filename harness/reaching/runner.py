@@ -28,9 +28,7 @@ from harness.reaching.experimenter import ReachingExperimenter
 from harness.reaching.metrics import EntryPointResult, ReachTracker
 from harness.reaching.operator import Goal, ReachingOperator
 from harness.recording import Mirror, Recorder
-
-#: where the idle left arm parks its tip (world frame, m): in view, clear of the right arm
-PSM2_PARK = np.array([-0.02, -0.03, 0.03])
+from harness.scene import PARKED_TIPS
 
 
 @dataclass
@@ -72,7 +70,7 @@ def _to_world(scenario: ScenarioBase, p_task) -> np.ndarray:
 
 def _keydot_facing_roll(scenario: ScenarioBase, q: np.ndarray) -> float:
     """The shaft roll that turns PSM1's keydot most squarely to the endoscope (the tip stays put)."""
-    T_camera_psm1 = np.linalg.inv(scenario.scene.T_world_camera) @ scenario.scene.T_world_psm(1)
+    T_camera_psm1 = scenario.scene.T_camera_psm(1)
 
     def facing(roll: float) -> float:
         T = T_camera_psm1 @ keydot_in_psm1(np.array([q[0], q[1], q[2], roll, q[4], q[5]]))
@@ -84,7 +82,7 @@ def _keydot_facing_roll(scenario: ScenarioBase, q: np.ndarray) -> float:
 def _start_joints(scenario: ScenarioBase, start_world: np.ndarray) -> dict[int, np.ndarray]:
     """Both arms with the wrist straight: PSM1's tip at the start, its keydot to the camera; PSM2 parked."""
     joints = {}
-    for arm, tip in ((1, start_world), (2, PSM2_PARK)):
+    for arm, tip in ((1, start_world), (2, PARKED_TIPS[2])):
         p_base = (np.linalg.inv(scenario.scene.T_world_psm(arm)) @ np.append(tip, 1.0))[:3]
         joints[arm] = aim_joints(p_base)
     joints[1][3] = _keydot_facing_roll(scenario, joints[1])
