@@ -23,6 +23,7 @@ import contextlib
 import functools
 import itertools
 import signal
+import sys
 import threading
 import time
 from array import array
@@ -58,12 +59,21 @@ LIVE_PERIOD = 0.05  # s of wall time between live-view updates (20 Hz)
 _run_ids = itertools.count()
 
 
+#: s a thread may hold the GIL while the 1 kHz loop's thread waits for it (see `Pacer`)
+GIL_SLICE = 2e-4
+
+
 class Pacer:
     """Calls `step(now)` once per `period` of `clock`, sleeping between deadlines.
 
     A tick that starts more than one period late has missed at least one deadline: it
     counts as an overrun and the schedule restarts from it, never bursting to catch up.
     Lateness of every tick is kept (8 bytes a tick) for the end-of-run figures.
+
+    While it runs, the interpreter's switch interval is `GIL_SLICE` instead of Python's
+    5 ms: a thread beside the loop (a worker, a server's streaming thread) that runs
+    Python holds the GIL that long before the waiting loop thread gets it, which at 5 ms
+    is five missed deadlines.
     """
 
     def __init__(self, clock: Clock, period: float = PERIOD, sleep: Callable[[float], None] = time.sleep) -> None:
@@ -77,6 +87,14 @@ class Pacer:
     def run(self, step: Callable[[float], None], duration: float | None = None,
             stop: threading.Event | None = None) -> None:
         """Until `duration` s have passed, `stop` is set, or the caller is interrupted."""
+        before = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SLICE)
+        try:
+            self._run(step, duration, stop)
+        finally:
+            sys.setswitchinterval(before)
+
+    def _run(self, step: Callable[[float], None], duration: float | None, stop: threading.Event | None) -> None:
         clock, period = self.clock, self.period
         anchor, n = clock.now(), 0  # deadline n is anchor + n * period: no drift from summing periods
         end = None if duration is None else anchor + duration

@@ -7,8 +7,8 @@ masters from what it sees. Each millisecond of the monotonic clock, on the stepp
 thread (pybullet's): the arms servo and step; the operator, on the scenario's clock,
 acts on the newest `View` its display has shown; every 10 ms the ground truth (tool
 poses, jaws) moves the needle and enters the display, which shows it a display-delay
-later; when an endoscope frame is due a `Snapshot` goes to the camera thread
-(`harness.emulate_camera`). The masters' threads stream the operator's newest states.
+later; when an endoscope frame is due a `Snapshot` goes to the camera's own
+process (`harness.emulate_camera`). The masters' threads stream the operator's newest states.
 
 The scenario's clock starts when the operator can start: both masters connected and both
 PSMs enabled by a controller for `SETTLE` s (its supervisor then holds the arms while it
@@ -16,8 +16,9 @@ aligns). Before that the hands hold still and the scene is shown as at time 0. T
 occlusion schedule and feed faults of the scenario are timed on this clock, and so is
 the ground-truth surgeme timeline (`timeline()`), which also gives the start on the
 host's monotonic and Unix clocks, so that another process can line its own times up.
-The MJPEG server also answers `POST /occlusion` (full | off): the whole view covered
-until switched off (`EndoscopeStream.occlude`), for the two-process dry-run test.
+The MJPEG server (in the camera's process) also answers `POST /occlusion` (full | off): the
+whole view covered until switched off (`EndoscopeStream.occlude`), for the two-process
+dry-run test.
 When the operator has finished, the hands hold still `LINGER` s more and `done` is set.
 This module reads the wall clock (to stamp the start), as `harness.emulate` does.
 """
@@ -37,11 +38,10 @@ from firmware_io.clock import Clock
 from firmware_io.sigma7 import Sigma7State
 from harness.atomic import write_atomic
 from harness.emulate import EmulatedDvrk, EmulatePorts, aligned_rotations
-from harness.emulate_camera import EndoscopeStream, Snapshot
-from harness.lockstep.camera_link import endoscope_model, scenario_endoscope
+from harness.emulate_camera import CameraProcess, Snapshot
+from harness.lockstep.camera_link import endoscope_model
 from harness.emulators.endoscope import ScenePoses
 from harness.emulators.latency import DelayLine, LinkImpairment
-from harness.emulators.mjpeg import MjpegServer
 from harness.live import LiveView
 from harness.suture.skill import skill_level
 from harness.suture.operator import SutureOperator, View
@@ -80,10 +80,8 @@ class WallClockSuture:
                              task.grasp_distance)
         self.needle.T_world_needle = self.dvrk.psms[1].tool_pose_world()
         self.display: DelayLine[View] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
-        self.camera_model, endoscope = endoscope_model(scenario.endoscope), scenario_endoscope(scenario, seed)
-        self._camera_port = ports.camera
-        self._endoscope = endoscope
-        self.camera: EndoscopeStream | None = None
+        self.camera_model = endoscope_model(scenario.endoscope)
+        self.camera = CameraProcess(scenario, seed, ports.camera)
         self._frame_period = 1.0 / scenario.endoscope.camera.rate_hz
         self._rcm = {arm: scene.T_world_psm(arm)[:3, 3].copy() for arm in PAIRS}
         self._view: View | None = None
@@ -108,24 +106,16 @@ class WallClockSuture:
         with the scenario's teleoperation settings. OSError (a port in use) after closing what had started."""
         bench = self.dvrk.start()
         try:
-            server = MjpegServer(port=self._camera_port, controls={"occlusion": self._occlude})
-            self.camera = EndoscopeStream(self._endoscope, server)
+            self.camera.start()
         except OSError:
             self.dvrk.close()
             raise
-        self.camera.start()
         settings = self.scenario.controller
         masters = {side: master.model_copy(update={"watchdog": settings.watchdog})
                    for side, master in bench.masters.items()}
         return bench.model_copy(update={
             "name": self.scenario.name, "masters": masters,
             "teleop": TeleopSettings(scale=settings.scale, heartbeat_timeout=settings.heartbeat_timeout)})
-
-    def _occlude(self, mode: str) -> None:
-        """The MJPEG server's `/occlusion` switch (full | off): see `EndoscopeStream.occlude`."""
-        if self.camera is None:
-            raise ValueError("occlusion: the endoscope is not streaming yet")
-        self.camera.occlude(mode)
 
     @property
     def started(self) -> bool:
@@ -207,8 +197,7 @@ class WallClockSuture:
         }
 
     def close(self) -> None:
-        if self.camera is not None:
-            self.camera.close()
+        self.camera.close()
         self.dvrk.close()
 
 

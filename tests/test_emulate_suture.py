@@ -191,7 +191,8 @@ def test_the_operator_sutures_from_what_it_sees_through_a_controller_on_the_serv
     inserted = next(e for e in suture.needle.events if e.kind == "inserted")
     entry = suture.world.throws[0].entry
     assert np.hypot(*(np.array(inserted.detail["point"][:2]) - entry[:2])) <= suture.needle.entry_radius
-    assert suture.camera.published > 0
+    camera = suture.camera.figures()
+    assert camera["offered"] > 0 and camera["published"] > 0 and not camera["link_lost"]
 
 
 @pytest.mark.parametrize("flags, named", [

@@ -202,8 +202,9 @@ def _serve_suture(args: argparse.Namespace, ports: EmulatePorts, live: LiveView 
     print(f"{outcome}; served {figures['ticks']} physics ticks, {figures['overruns']} overruns (lateness median "
           f"{figures['late_median_us']:.0f} us, p99 {figures['late_p99_us']:.0f} us, max {figures['late_max_us']:.0f} us)"
           f"{suture.dvrk.refusals()}")
-    print(f"endoscope: {camera['published']} frames published ({_figure(camera['rate_hz'], 'Hz')}), "
-          f"{camera['superseded']} superseded, {camera['lost']} lost to feed faults; render median "
+    print(f"endoscope (its own process): {camera['offered']} frames offered, {camera['published']} published "
+          f"({_figure(camera['rate_hz'], 'Hz')}), {camera['superseded']} superseded, {camera['lost']} lost to feed "
+          f"faults{'; the camera process died' if camera['link_lost'] else ''}; render median "
           f"{_figure(camera['render_median_ms'], 'ms')} (p99 {_figure(camera['render_p99_ms'], 'ms')}), "
           f"encode median {_figure(camera['encode_median_ms'], 'ms')} (p99 {_figure(camera['encode_p99_ms'], 'ms')})")
     return 0
