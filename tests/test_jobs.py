@@ -96,7 +96,11 @@ def test_the_code_version_follows_job_code_not_summary_code(tmp_path):
         with open(tmp_path / summary_side, "a") as f:
             f.write("\n# a new table column\n")
     assert source_digest(tmp_path) == before  # stored runs stay valid
-    for job_side in ("harness/study/suture.py", "controller/__init__.py"):
+    (tmp_path / "firmware_io" / "_hot_path.c").write_text("/* a compiled leaf */\n")
+    assert source_digest(tmp_path) != before  # the C of a compiled hot path is job code too
+    before = source_digest(tmp_path)
+    for job_side in ("harness/study/suture.py", "controller/__init__.py", "firmware_io/_hot_path.c",
+                     "firmware_io/psm.dbc"):
         with open(tmp_path / job_side, "a") as f:
             f.write("\n# a changed run\n")
         assert source_digest(tmp_path) != before

@@ -3,7 +3,8 @@ exactly when the job would compute the same one.
 
 What decides a result: the job's own inputs (kind, scenario file contents, seed,
 operator skill, controller, model file contents, options) and the code version: the
-package version plus a digest of every source file a job runs. The files that only
+package version plus a digest of every source file a job runs (Python, the C of the
+compiled hot paths, the joint bus's DBC). The files that only
 turn results into tables, figures and command lines (`SUMMARY_SIDE`) are left out, so a
 change to the statistics recomputes the summary from the stored jobs instead of rerunning
 them. `git describe` is kept beside each result as provenance, not in the key, for the
@@ -22,6 +23,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 #: the packages whose sources a job runs
 PACKAGES = ("controller", "firmware_io", "harness")
+#: what a source file is: Python, the C extensions' sources, the DBC the PSM codec compiles
+SOURCE_PATTERNS = ("*.py", "*.c", "*.h", "*.dbc")
 #: sources that read results but never make them (relative to ROOT, folders end in "/"): the
 #: command lines, the runner, the studies' statistics, tables and figures ...
 SUMMARY_SIDE = ("harness/commands/", "harness/jobs/", "harness/study/", "harness/cli.py", "harness/cli_types.py",
@@ -44,7 +47,7 @@ def source_digest(root: Path) -> str:
     """Digest of the job-side sources under `root` (paths and contents, summary side left out)."""
     digest = hashlib.sha256()
     for package in PACKAGES:
-        for path in sorted((root / package).rglob("*.py")):
+        for path in sorted(p for pattern in SOURCE_PATTERNS for p in (root / package).rglob(pattern)):
             relative = path.relative_to(root).as_posix()
             if not _summary_side(relative):
                 digest.update(relative.encode() + b"\0" + path.read_bytes() + b"\0")
