@@ -153,11 +153,19 @@ def _novices(metrics: list[dict]) -> tuple[dict[str, dict[str, dict]], list[str]
     return by_participant, [p for p in sorted(by_participant) if all(c in by_participant[p] for c in CONTROLLERS)]
 
 
-def novice_pairs(runs: list[dict]) -> dict[str, tuple[list[float | None], list[float | None]]]:
-    """Per Table III row, the novices' (traditional, C-IAC) values, paired by participant."""
-    by_participant, paired = _novices([{**r, "metrics": participant_metrics(r)} for r in runs])
+def _with_metrics(runs: list[dict]) -> list[dict]:
+    return [{**r, "metrics": participant_metrics(r)} for r in runs]
+
+
+def _pairs(by_participant: dict[str, dict[str, dict]],
+           paired: list[str]) -> dict[str, tuple[list[float | None], list[float | None]]]:
     return {row: tuple([by_participant[p][c]["metrics"][row] for p in paired] for c in CONTROLLERS)
             for row in NOVICE_ROWS}
+
+
+def novice_pairs(runs: list[dict]) -> dict[str, tuple[list[float | None], list[float | None]]]:
+    """Per Table III row, the novices' (traditional, C-IAC) values, paired by participant."""
+    return _pairs(*_novices(_with_metrics(runs)))
 
 
 def _complete(before: Sequence[float | None], after: Sequence[float | None]) -> tuple[list[float], list[float]]:
@@ -171,7 +179,7 @@ def summarise_suture(runs: list[dict]) -> dict[str, Any]:
     """Per skill and controller the mean and std of each Table III row over participants, the
     novices' signed-rank test per row (paired by participant) and on per-throw throw times, and
     the novices' effects with their intervals."""
-    metrics = [{**r, "metrics": participant_metrics(r)} for r in runs]
+    metrics = _with_metrics(runs)
     groups: dict[str, Any] = {}
     for skill in SKILLS:
         group = {c: [m for m in metrics if m["skill"] == skill and m["controller"] == c] for c in CONTROLLERS}
@@ -181,7 +189,7 @@ def summarise_suture(runs: list[dict]) -> dict[str, Any]:
                              **{row: describe(r["metrics"][row] for r in rows) for row in TABLE_III_ROWS}}
                          for c, rows in group.items()}
     by_participant, paired = _novices(metrics)
-    pairs = novice_pairs(runs)
+    pairs = _pairs(by_participant, paired)
     tests = {row: signed_rank(*pairs[row]) for row in NOVICE_ROWS}
     before, after = [], []
     for p in paired:
