@@ -285,7 +285,14 @@ class EmulatedEndoscope:
         return _Item(float(corners[:, 2].mean()), plate_px, None, "keydot", T_camera_print), marker_px, tilt
 
     def render(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
-        """One frame at `now` (its capture time) from the ground-truth `poses`."""
+        """One frame at `now` (its capture time) from the ground-truth `poses`, numbered with the next sequence."""
+        rendered = self.draw(now, poses, occluders, self.sequence)
+        self.sequence += 1
+        return rendered
+
+    def draw(self, now: float, poses: ScenePoses, occluders: Sequence[Occluder | SceneOccluder], sequence: int) -> RenderedFrame:
+        """Frame `sequence` at `now`, leaving the schedule and the sequence alone (`FaultyEndoscope.draw`:
+        the numbers are spent when a frame is planned, possibly in another process)."""
         cam = self.camera
         T_camera_task = self.T_camera_world @ poses.T_world_task
         image = self._static_layer(T_camera_task).copy()
@@ -321,11 +328,9 @@ class EmulatedEndoscope:
         keydot_hidden = 1.0
         if keydot_index is not None:
             keydot_hidden = hidden_fraction(marker_px, [item.polygon for item in items[keydot_index + 1:]], cam.width, cam.height)
-        self._add_noise(image, self.sequence)
-        frame = Frame(image=image, timestamp=float(now), sequence=self.sequence)
-        truth = FrameTruth(self.sequence, float(now), board_hidden, keydot_hidden, tilt)
-        self.sequence += 1
-        return RenderedFrame(frame, truth)
+        self._add_noise(image, sequence)
+        frame = Frame(image=image, timestamp=float(now), sequence=sequence)
+        return RenderedFrame(frame, FrameTruth(sequence, float(now), board_hidden, keydot_hidden, tilt))
 
     def _blur_region(self, image: np.ndarray, polygon: np.ndarray) -> None:
         r = int(np.ceil(3 * self.config.blur_sigma))

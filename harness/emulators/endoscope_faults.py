@@ -17,7 +17,7 @@ the renderer) and which faults were active; `log` keeps them all for the recordi
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Annotated, Literal, Union
 
 import cv2
@@ -169,13 +169,33 @@ class EndoscopeFaults(FileModel):
     seed: int = Field(0, ge=0)
 
 
+@dataclass(frozen=True)
+class FramePlan:
+    """The feed's decision on one frame, made before anything is drawn: its sequence number,
+    its timestamp (a frozen frame keeps the last drawn one's), drawn, frozen or dropped, and
+    the fault occluders in it. Small and picklable, so the tick's process plans while another
+    draws (`harness.lockstep.camera_process`)."""
+
+    now: float  # capture time, s
+    sequence: int
+    feed: Literal["draw", "freeze", "drop"]
+    timestamp: float  # of the frame the controller would get
+    occluders: tuple[Occluder, ...] = ()
+    lost: FrameTruth | None = None  # a dropped frame's truth
+
+    @property
+    def delivers(self) -> bool:
+        return self.feed != "drop"
+
+
 class FaultyEndoscope:
     """An `EmulatedEndoscope` with occlusions and feed faults; also a `FrameSource`."""
 
     def __init__(self, inner: EmulatedEndoscope, faults: EndoscopeFaults | None = None) -> None:
         self.inner, self.faults = inner, faults or EndoscopeFaults()
         self.log: list[FrameTruth] = []
-        self._last: RenderedFrame | None = None  # the last frame delivered, for freezes
+        self._last: RenderedFrame | None = None  # the last frame drawn, for freezes
+        self._drawn_at: float | None = None  # its capture time (known when planned)
         self._burst_left = 0
         self._random_cover: tuple[int, CoverTarget] | None = None  # (frames left, cover)
         self._newest = NewestFrame()
@@ -210,31 +230,46 @@ class FaultyEndoscope:
             self._random_cover = (left - 1, cover) if left > 1 else None
         return feed, covers
 
-    def capture(self, now: float, poses: ScenePoses, scene: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
-        """The frame due at `now`, after the faults active at `now`; `scene` holds the scene's own
-        occluders (the needle), drawn in every rendered frame but not faults."""
+    def plan(self, now: float) -> FramePlan:
+        """Decide the faults of the frame due at `now`, spend its sequence number and move the
+        schedule on; nothing is drawn (`draw` does that, here or in another process)."""
         sequence = self.inner.sequence
         feed, random_covers = self._random_faults(sequence)
         feed = next((f.kind for f in self.faults.feed if f.active(now)), feed)
-        occluders: list[Occluder] = [o for o in self.faults.occluders if o.active(now)] + random_covers
-        names = tuple(f"occluder:{o.kind}" for o in occluders)
-        if feed == "freeze" and self._last is not None:
-            sequence = self.inner.skip(now).truth.sequence
-            last = self._last.frame
-            frame = Frame(image=last.image, timestamp=last.timestamp, sequence=sequence)
-            truth = replace(self._last.truth, sequence=sequence, timestamp=float(now), frozen=True, faults=("freeze",))
+        occluders = tuple(o for o in self.faults.occluders if o.active(now)) + tuple(random_covers)
+        skipped = self.inner.skip(now)
+        if feed == "freeze" and self._drawn_at is not None:
+            return FramePlan(float(now), sequence, "freeze", self._drawn_at, occluders)
+        if feed == "drop":
+            names = tuple(f"occluder:{o.kind}" for o in occluders)
+            return FramePlan(float(now), sequence, "drop", float(now), occluders,
+                             replace(skipped.truth, dropped=True, faults=names + ("drop",)))
+        self._drawn_at = float(now)
+        return FramePlan(float(now), sequence, "draw", float(now), occluders)
+
+    def draw(self, plan: FramePlan, poses: ScenePoses, scene: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
+        """The frame `plan` describes (plans drawn in the order they were made): rendered from
+        `poses` with `scene`'s occluders (the needle) after the plan's, the last one again, or none."""
+        if plan.feed == "freeze":
+            last = self._last
+            frame = Frame(image=last.frame.image, timestamp=last.frame.timestamp, sequence=plan.sequence)
+            truth = replace(last.truth, sequence=plan.sequence, timestamp=plan.now, frozen=True, faults=("freeze",))
             rendered = RenderedFrame(frame, truth)
-        elif feed == "drop":
-            skipped = self.inner.skip(now)
-            rendered = RenderedFrame(None, replace(skipped.truth, dropped=True, faults=names + ("drop",)))
+        elif plan.feed == "drop":
+            rendered = RenderedFrame(None, plan.lost)
         else:
-            rendered = self.inner.capture(now, poses, [*occluders, *scene])
-            rendered = RenderedFrame(rendered.frame, replace(rendered.truth, faults=names))
+            drawn = self.inner.draw(plan.now, poses, [*plan.occluders, *scene], plan.sequence)
+            rendered = RenderedFrame(drawn.frame, replace(drawn.truth, faults=tuple(f"occluder:{o.kind}" for o in plan.occluders)))
             self._last = rendered
         self.log.append(rendered.truth)
         if rendered.frame is not None:
             self._newest.offer(rendered.frame)
         return rendered
+
+    def capture(self, now: float, poses: ScenePoses, scene: Sequence[Occluder | SceneOccluder] = ()) -> RenderedFrame:
+        """The frame due at `now`, after the faults active at `now`; `scene` holds the scene's own
+        occluders (the needle), drawn in every rendered frame but not faults."""
+        return self.draw(self.plan(now), poses, scene)
 
     def read(self) -> Frame | None:
         return self._newest.take()

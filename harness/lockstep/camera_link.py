@@ -12,13 +12,14 @@ the bench's camera section use.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import TYPE_CHECKING
 
 from firmware_io.endoscope import CameraModel, Frame, NewestFrame
-from harness.emulators.endoscope import EmulatedEndoscope, Occluder, SceneOccluder, ScenePoses
+from harness.emulators.endoscope import EmulatedEndoscope, Occluder, RenderedFrame, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FaultyEndoscope
 from harness.emulators.latency import DelayLine, LinkImpairment
+from harness.lockstep.camera_process import STAND_IN, CameraWorker
 from harness.recording import Recorder
 
 if TYPE_CHECKING:
@@ -51,8 +52,11 @@ class DelayedFrames:
         self._line: DelayLine[Frame] = DelayLine(impairment, seed=seed)
         self._newest = NewestFrame()
 
-    def push(self, now: float, frame: Frame) -> None:
+    def push(self, now: float, frame: Frame) -> bool:
+        """Send `frame`; whether the link kept it (a lossy feed drops some)."""
+        dropped = self._line.dropped
         self._line.push(now, frame)
+        return self._line.dropped == dropped
 
     def pump(self, now: float) -> None:
         for frame in self._line.pop_due(now):
@@ -65,10 +69,13 @@ class DelayedFrames:
 class LockstepCamera:
     """The endoscope in a lock-step run: renders when a frame is due, delivers it late on
     the rig's `frames` (the controller's feed; the rig has them when the scenario's
-    endoscope is enabled)."""
+    endoscope is enabled). With `process`, the drawing and the controller's marker
+    tracking run in a worker process during the latency (`camera_process`: the same
+    results); the rig's `close` stops it."""
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
-                 occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None) -> None:
+                 occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None,
+                 process: bool = False) -> None:
         if rig.frames is None:
             raise ValueError(f"scenario {scenario.name}: the endoscope is not enabled, the rig has no camera feed")
         self.endoscope = scenario_endoscope(scenario, seed)
@@ -78,6 +85,12 @@ class LockstepCamera:
         self.recorder = recorder
         self.occluders = tuple(occluders)
         self.channels = channels  # records the rendered frames as images at its own rate
+        self.worker: CameraWorker | None = None
+        if process:
+            camera = rig.controller.camera
+            self.worker = CameraWorker(scenario, seed, camera.tracker, scenario.period)
+            rig.resources.callback(self.worker.close)
+            rig.controller.camera = replace(camera, tracker=self.worker)
 
     def step(self, now: float) -> None:
         """Render the frame due at `now` (if any) and deliver what the latency lets through."""
@@ -85,11 +98,23 @@ class LockstepCamera:
             rig = self.rig
             poses = ScenePoses(self.scene.T_world_task, rig.T_world_tip(1), rig.T_world_tip(2),
                                self.scene.T_world_psm(1)[:3, 3], self.scene.T_world_psm(2)[:3, 3])
-            rendered = self.endoscope.capture(now, poses, self.occluders)
-            if rendered.frame is not None:
-                self.link.push(now, rendered.frame)
-                if self.channels is not None:
+            if self.worker is None:
+                rendered = self.endoscope.capture(now, poses, self.occluders)
+                if rendered.frame is not None:
+                    self.link.push(now, rendered.frame)
+            else:
+                rendered = self._submit(now, poses)
+            if rendered is not None:
+                if self.channels is not None and rendered.frame is not None:
                     self.channels.frame(now, rendered.frame)
-            if self.recorder is not None:
-                self.recorder.message("/endoscope/truth", now, asdict(rendered.truth))
+                if self.recorder is not None:
+                    self.recorder.message("/endoscope/truth", now, asdict(rendered.truth))
         self.link.pump(now)
+
+    def _submit(self, now: float, poses: ScenePoses) -> RenderedFrame | None:
+        """Plan the frame here, put its stand-in on the link, have the worker draw (and track) it;
+        the drawn frame only when the recording needs it."""
+        plan = self.endoscope.plan(now)
+        delivered = plan.delivers and self.link.push(now, Frame(STAND_IN, plan.timestamp, plan.sequence))
+        wait = self.recorder is not None or self.channels is not None
+        return self.worker.submit(now, plan, poses, self.occluders, delivered, wait)

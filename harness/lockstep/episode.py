@@ -30,13 +30,15 @@ R = TypeVar("R")
 
 def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequence[TickHook] = (),
                 out_dir: Path | None = None, record_images: float = 10.0, live: Mirror | None = None,
-                profile: bool = False) -> R:
+                profile: bool = False, camera_process: bool = True) -> R:
     """Run `task` until it is done or the scenario's time limit; returns `task.result(...)`.
 
     `hooks` act around every tick (fault injection); with `out_dir` an MCAP recording
     `run.mcap` is written there with endoscope images at `record_images` Hz (0: none), its
     `/events` as they happen, and every message also goes to `live` (a viewer) when given;
-    `profile` times the parts of every tick (`Rig.profile`)."""
+    `profile` times the parts of every tick (`Rig.profile`); `camera_process` draws the
+    endoscope's frames and tracks their markers in a worker process (the same results as
+    inline: `harness.lockstep.camera_process`)."""
     rig = build_rig(scenario, seed, task.start_joints(), task=task.bench())
     recorder = Recorder(out_dir / RECORDING, live=live) if out_dir is not None else None
     log = EventLog(rig, recorder) if recorder is not None else None
@@ -45,8 +47,8 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                     if recorder is not None else None)
         rig.profile = TickProfile() if profile else None
         occluders = task.reset(rig)
-        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=occluders, channels=channels)
-                  if scenario.endoscope.enabled else None)
+        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=occluders, channels=channels,
+                                 process=camera_process) if scenario.endoscope.enabled else None)
         display: DelayLine[V] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen: V | None = None

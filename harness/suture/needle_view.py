@@ -76,6 +76,16 @@ def in_view(points_camera: np.ndarray, view: tuple[float, float, float]) -> list
     return [np.array(r) for r in runs]
 
 
+class _Arc:
+    """A needle's arc frozen at one instant: what `NeedleView` reads of a `Needle`."""
+
+    def __init__(self, arc: np.ndarray) -> None:
+        self._arc = arc
+
+    def body_task(self) -> np.ndarray:
+        return self._arc
+
+
 class NeedleView:
     """The endoscope's view of `needle`; pass it to `EmulatedEndoscope.capture` among the occluders."""
 
@@ -88,6 +98,12 @@ class NeedleView:
                              f"{wire_diameter}, {min_width_px}, {chunk}")
         self.needle, self.color = needle, color
         self.wire_diameter, self.min_width_px, self.chunk = wire_diameter, min_width_px, chunk
+
+    def snapshot(self) -> NeedleView:
+        """The view of the needle as it lies now, for a renderer in another process
+        (`harness.lockstep.camera_process`)."""
+        return NeedleView(_Arc(self.needle.body_task()), self.wire_diameter, self.min_width_px, self.color,
+                          self.chunk)
 
     def pieces(self, outlines: ImageOutlines) -> list[tuple[float, np.ndarray]]:
         """(camera-frame depth, pixel polygon) of every visible piece of the arc; [] when none shows."""

@@ -242,15 +242,16 @@ class SutureRun:
 def run_suture(scenario: ScenarioBase, seed: int, controller: str = "traditional",
                skill: str | SutureSkill = "expert", out_dir: Path | None = None, model: Path | None = None,
                throws: int | None = None, hooks: Sequence[TickHook] = (), record_images: float = 10.0,
-               live: Mirror | None = None) -> SutureResult:
+               live: Mirror | None = None, camera_process: bool = True) -> SutureResult:
     """Run the suture to completion or to the scenario's time limit; see the module docstring.
 
     `skill` names a preset level (or is a `SutureSkill`, reported as "custom"); `model` is a
     recogniser file (C-IAC then follows the online classifier, and its accuracy is measured
-    for either controller); `throws` runs only the first N throws; the rest as in
+    for either controller); `throws` runs only the first N throws; the rest (`camera_process` too) as in
     `harness.lockstep.episode.run_episode` (the report itself: `harness.suture.report`)."""
     task = SutureRun(scenario, seed, controller, skill, model, throws)
-    return run_episode(scenario, task, seed, hooks=hooks, out_dir=out_dir, record_images=record_images, live=live)
+    return run_episode(scenario, task, seed, hooks=hooks, out_dir=out_dir, record_images=record_images, live=live,
+                       camera_process=camera_process)
 
 
 def _surgeme(now: float, operator: SutureOperator, recogniser) -> dict:
