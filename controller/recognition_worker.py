@@ -10,6 +10,7 @@ window itself is kept, so the next step sees the whole motion).
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,11 @@ class RecognitionWorker:
         if self._worker.pending:
             for _, probabilities in self._worker.take(now):
                 self.recogniser.deliver(probabilities)
+
+    @property
+    def durations(self) -> array:
+        """s of each forward pass (the worker's time, beside the tick)."""
+        return self._worker.durations
 
     def close(self) -> None:
         self._worker.close()

@@ -59,5 +59,10 @@ class VisionWorker:
         counters.latency.extend(now - result.timestamp for result in out)
         return out
 
+    @property
+    def durations(self) -> array:
+        """s of tracking each frame (the worker's time, beside the tick)."""
+        return self._worker.durations
+
     def close(self) -> None:
         self._worker.close()

@@ -14,10 +14,12 @@ inline at submission (the reference that the threaded runs are compared with).
 """
 from __future__ import annotations
 
+from array import array
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from time import perf_counter
 from typing import Generic, TypeVar
 
 #: slack for float rounding of tick times when a result's due time is compared with `now`, s
@@ -62,6 +64,14 @@ class Worker(Generic[J, R]):
         self.processing = processing
         self._pool = ThreadPoolExecutor(1, thread_name_prefix=name) if processing.threaded else None
         self._jobs: deque[_Job[J]] = deque()
+        self.durations = array("d")  # s of each job's work (8 bytes a job), for `ciac-harness bench`
+
+    def _run(self, job: J) -> R:
+        t0 = perf_counter()
+        try:
+            return self.work(job)
+        finally:
+            self.durations.append(perf_counter() - t0)
 
     @property
     def pending(self) -> int:
@@ -75,11 +85,11 @@ class Worker(Generic[J, R]):
     def submit(self, job: J, arrival: float) -> None:
         """Start `job`, which arrived at `arrival` (controller time, s)."""
         if self._pool is not None:
-            future = self._pool.submit(self.work, job)
+            future = self._pool.submit(self._run, job)
         else:
             future = Future()
             try:
-                future.set_result(self.work(job))
+                future.set_result(self._run(job))
             except Exception as error:  # re-raised where the result is taken, as inline code would
                 future.set_exception(error)
         self._jobs.append(_Job(arrival + self.processing.latency, job, future))

@@ -1,37 +1,95 @@
 """How fast the lock-step harness runs (`ciac-harness bench`), as ratios and medians.
 
-It runs the bundled target-reaching scenario once with every link real and gives the
-real-time factor, the controller's `update()` median and p99, the time spent in the
-PSM emulators and pybullet alone, and the ratio of the whole run to that physics-only
-time. Then the floor of the real parts alone (`harness.benchmarks.speed_floor`): loopback
-TCP, the joint buses and pybullet with no logic around them, the real-time factor that
-floor bounds, and the µs per tick the harness's and controller's Python add on top.
+It runs one bundled scenario once with every link real: target reaching, or the four-throw
+suture with everything on (the endoscope at 30 Hz with the needle drawn, the classifier at
+20 Hz from a model file, the Beta confidence), with either controller. It gives the
+real-time factor, the controller's `update()` median and p99, the time spent in the PSM
+emulators and pybullet alone and the ratio of the whole run to it, and `parts`: where a
+tick goes, per part (median per tick or per job, and total s), the tick's own parts and the
+workers' jobs beside it (`PARTS`). Then the floor of the real parts alone
+(`harness.benchmarks.speed_floor`): loopback TCP, the joint buses and pybullet with no
+logic around them, the real-time factor that floor bounds, and the µs per tick the
+harness's and controller's Python add on top.
 """
 from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from harness.benchmarks.speed_floor import measure_floor
-from harness.reaching.runner import run_scenario
-from harness.scenarios import ReachingTask, load_scenario
+from harness.lockstep.rig import TickProfile
+from harness.scenarios import load_scenario
+from harness.suture.task import SutureTask
+
+#: (label, TickProfile field, per what): the tick's parts, then the workers' jobs beside it
+PARTS = (
+    ("controller update", "controller", "tick"),
+    ("sigma.7 links", "masters", "tick"),
+    ("PSM emulators + physics", "physics", "tick"),
+    ("camera on the tick", "camera", "tick"),
+    ("task / operator", "task", "tick"),
+    ("whole tick", "tick", "tick"),
+    ("camera render (process)", "render", "frame"),
+    ("marker detection (worker)", "detect", "frame"),
+    ("recogniser forward pass (worker)", "forward", "window"),
+)
 
 
-def _us(values: list[float], q: float) -> float:
-    return float(np.percentile(values, q) * 1e6)
+def _us(values: Sequence[float], q: float) -> float:
+    return float(np.percentile(values, q) * 1e6) if len(values) else float("nan")
 
 
-def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floor_ticks: int = 5000) -> dict:
-    """The run's timings and, unless `floor_ticks` is 0, the real parts' floor under them."""
-    scenario = load_scenario(scenario_name, task=ReachingTask)
-    result = run_scenario(scenario, seed=seed, out_dir=None, profile=True)
+def parts(profile: TickProfile) -> dict[str, dict[str, float | int | str]]:
+    """Per part of `PARTS`: how many, per what, the median in µs and the total in s."""
+    table = {}
+    for label, name, per in PARTS:
+        values = getattr(profile, name)
+        table[label] = {"per": per, "count": len(values), "median_us": _us(values, 50),
+                        "total_s": float(np.sum(values)) if len(values) else 0.0}
+    return table
+
+
+def part_lines(table: dict[str, dict]) -> list[str]:
+    """`parts` as a printed table."""
+    lines = [f"{'part':34s} {'per':>6s} {'count':>8s} {'median us':>10s} {'total s':>9s}"]
+    for label, row in table.items():
+        lines.append(f"{label:34s} {row['per']:>6s} {row['count']:8d} {row['median_us']:10.1f} {row['total_s']:9.3f}")
+    return lines
+
+
+def _run(scenario_name: str, seed: int, controller: str, skill: str, model: Path | None, time_limit: float | None):
+    scenario = load_scenario(scenario_name)
+    if time_limit is not None:
+        scenario = scenario.model_copy(update={"time_limit": time_limit})
+    if isinstance(scenario.task, SutureTask):
+        from harness.commands.emulate import BUNDLED_MODEL
+        from harness.suture.runner import run_suture
+
+        return scenario, run_suture(scenario, seed, controller, skill, model=model or BUNDLED_MODEL, profile=True)
+    from harness.reaching.runner import run_scenario
+
+    return scenario, run_scenario(scenario, seed=seed, out_dir=None, controller=controller, profile=True)
+
+
+def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floor_ticks: int = 5000,
+                     controller: str = "traditional", skill: str = "expert", model: Path | None = None,
+                     time_limit: float | None = None) -> dict:
+    """The run's timings and, unless `floor_ticks` is 0, the real parts' floor under them.
+    `skill` and `model` (default: the bundled expert model) are the suture's; `time_limit`
+    cuts the run short (simulated s)."""
+    scenario, result = _run(scenario_name, seed, controller, skill, model, time_limit)
     profile = result.profile
     physics_total = float(np.sum(profile.physics))
+    ticks = len(profile.tick)
     figures = {
         "scenario": scenario.name,
+        "controller": controller,
         "simulated_s": result.sim_time_s,
         "wall_s": result.wall_time_s,
         "real_time_factor": result.real_time_factor,
-        "ticks": result.ticks,
+        "ticks": ticks,
         "controller_update_median_us": _us(profile.controller, 50),
         "controller_update_p99_us": _us(profile.controller, 99),
         "master_links_median_us": _us(profile.masters, 50),
@@ -42,5 +100,6 @@ def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floo
     }
     if floor_ticks > 0:
         figures.update(measure_floor(floor_ticks))
-        figures["logic_us_per_tick"] = result.wall_time_s / result.ticks * 1e6 - figures["floor_total_us"]
+        figures["logic_us_per_tick"] = result.wall_time_s / ticks * 1e6 - figures["floor_total_us"]
+    figures["parts"] = parts(profile)
     return figures

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 import threading
 from array import array
 from collections import OrderedDict, deque
@@ -54,6 +55,8 @@ STAND_IN.flags.writeable = False
 FRESH, STALE, WHEN_READ, NEVER = "fresh", "stale", "when read", "never"
 #: drawn frames the child keeps for tracking when read (frames in flight are a few)
 _KEPT = 64
+#: the child's niceness over the tick loop's
+_NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
 _MARGIN = 1e-6
 
@@ -70,12 +73,15 @@ def _frozen(occluders: Sequence[Occluder | SceneOccluder]) -> list[Occluder | Sc
 
 def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: TrackerLimits, jobs: Connection,
            drawn: Connection, results: Connection) -> None:
-    """The child: draw every plan in order, track as each plan says, time both."""
+    """The child: draw every plan in order, track as each plan says, time both. It yields to the
+    tick loop on a shared core (nice): its work has the latency's slack, the tick has none."""
+    os.nice(_NICE)
     from harness.lockstep.camera_link import scenario_endoscope  # the module that imports this one
 
     endoscope, tracker = scenario_endoscope(scenario, seed), MarkerTracker(camera, limits)
     kept: OrderedDict[int, Frame] = OrderedDict()
     draw_s, track_s = array("d"), array("d")
+    drawn.send("ready")
 
     def track(frame: Frame, now: float | None) -> None:
         t0 = perf_counter()
@@ -133,6 +139,8 @@ class CameraWorker:
         self._ready: dict[int, VisionResult] = {}
         self.draw_s = self.track_s = array("d")  # the child's times per frame, once closed
         self._closed = False
+        if self._drawn.recv() != "ready":  # started (its imports and textures) before the run's clock starts
+            raise RuntimeError("camera process: no ready signal")
 
     def _mode(self, now: float, plan: FramePlan, delivered: bool) -> str:
         if not delivered:

@@ -57,19 +57,24 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
         if log is not None:
             log.mark(rig.clock.now(), "run_start", task.describe())
             channels.start(rig.clock.now())
+        timed = rig.profile
         while not task.done and rig.clock.now() < scenario.time_limit:
+            t0 = time.perf_counter() if timed else 0.0
             now = rig.clock.advance(scenario.period)
             ticks += 1
             for shown in display.pop_due(now):
                 seen = shown
             hands = task.hands(now, seen)
+            t1 = time.perf_counter() if timed else 0.0
             if camera is not None:
                 camera.step(now)
+            t2 = time.perf_counter() if timed else 0.0
             for hook in hooks:
                 hook.before_tick(now, rig, hands)
             rig.tick(now, scenario.period, hands)
             for hook in hooks:
                 hook.after_tick(now, rig)
+            t3 = time.perf_counter() if timed else 0.0
             if recorder is not None:
                 record_commands(recorder, rig)
                 log.after_tick()
@@ -78,6 +83,9 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                 display.push(now, shown)
             if recorder is not None and ticks % record_every == 0:
                 task.record(now, ticks, recorder, channels)
+            if timed:
+                t4 = time.perf_counter()
+                timed.around(t2 - t1, t1 - t0 + t4 - t3, t4 - t0)
         end = rig.clock.now()
         events = run_events(rig)
         if log is not None:
@@ -87,6 +95,8 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
             recorder.close()
         rig.close()
     wall = time.perf_counter() - wall_start
+    if rig.profile is not None:
+        rig.profile.workers(rig.controller, camera.worker if camera is not None else None)
     return task.result(Episode(
         ticks=ticks, sim_time_s=end, wall_time_s=wall, events=events,
         command_digest=recorder.command_digest if recorder is not None else "",

@@ -10,6 +10,7 @@ these devices and what the scenario and the task add (`harness.lockstep.scenario
 from __future__ import annotations
 
 import itertools
+from array import array
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from time import perf_counter
@@ -33,6 +34,7 @@ from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
 from harness.exit_status import BadInput
 from harness.lockstep.camera_link import DelayedFrames
+from harness.lockstep.camera_process import CameraWorker
 from harness.lockstep.scenario_bench import TaskBench, in_camera, scenario_bench
 from harness.lockstep.settings import ScenarioBase
 
@@ -79,16 +81,38 @@ def aligned_hands(rig: Rig, joints: dict[int, np.ndarray]) -> dict[int, np.ndarr
 
 @dataclass
 class TickProfile:
-    """Wall time of each part of every tick, for `ciac-harness bench` (never for tests)."""
+    """Wall time of each part of every tick, for `ciac-harness bench` (never for tests), and
+    the workers' time per job beside the tick (`workers`, when the run ends)."""
 
     masters: list[float] = field(default_factory=list)
     physics: list[float] = field(default_factory=list)
     controller: list[float] = field(default_factory=list)
+    camera: list[float] = field(default_factory=list)  # the camera's step (inline: drawing; else planning, sending)
+    task: list[float] = field(default_factory=list)  # the operator's hands, the task's metrics and records
+    tick: list[float] = field(default_factory=list)  # the whole tick
+    render: array = field(default_factory=lambda: array("d"))  # per frame drawn in the camera process
+    detect: array = field(default_factory=lambda: array("d"))  # per frame tracked (worker thread or camera process)
+    forward: array = field(default_factory=lambda: array("d"))  # per forward pass of the recogniser (worker thread)
 
     def add(self, masters: float, physics: float, controller: float) -> None:
         self.masters.append(masters)
         self.physics.append(physics)
         self.controller.append(controller)
+
+    def around(self, camera: float, task: float, tick: float) -> None:
+        """The episode's parts of the tick around `Rig.tick`."""
+        self.camera.append(camera)
+        self.task.append(task)
+        self.tick.append(tick)
+
+    def workers(self, controller: Controller, camera: CameraWorker | None) -> None:
+        """The workers' times, once the run (and the camera process) has ended."""
+        if camera is not None:
+            self.render, self.detect = camera.draw_s, camera.track_s
+        elif controller.vision is not None:
+            self.detect = controller.vision.durations
+        if controller.recognition is not None:
+            self.forward = controller.recognition.durations
 
 
 @dataclass

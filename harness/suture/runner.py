@@ -27,7 +27,7 @@ from firmware_io.sigma7 import Sigma7State
 from harness.foxglove_channels import RunChannels
 from harness.lockstep.episode import run_episode
 from harness.lockstep.records import record_arms, record_ciac
-from harness.lockstep.rig import ARMS, Rig, aim_joints, aligned_hands
+from harness.lockstep.rig import ARMS, Rig, TickProfile, aim_joints, aligned_hands
 from harness.lockstep.scenario_bench import TaskBench
 from harness.lockstep.settings import ScenarioBase
 from harness.lockstep.task import Episode, TickHook
@@ -69,6 +69,7 @@ class SutureResult:
     controller_events: list[dict] = field(default_factory=list)
     command_digest: str = ""
     recording: str | None = None
+    profile: TickProfile | None = field(default=None, repr=False)  # with `profile`: ciac-harness bench
 
     @property
     def real_time_factor(self) -> float:
@@ -76,7 +77,7 @@ class SutureResult:
 
     def to_json(self) -> dict:
         """Every metric, without the 20 Hz arrays."""
-        skip = {"timeline", "kinematics_20hz", "labels_20hz"}
+        skip = {"timeline", "kinematics_20hz", "labels_20hz", "profile"}
         data = {k: v for k, v in self.__dict__.items() if k not in skip}
         data["real_time_factor"] = self.real_time_factor
         data["mean_throw_time_s"] = float(np.mean(self.throw_times_s)) if self.throw_times_s else None
@@ -236,22 +237,23 @@ class SutureRun:
             labels_20hz=timeline["truth"].copy(),
             needle_events=[{"time": e.time, "kind": e.kind, **e.detail} for e in self.needle.events],
             controller_events=episode.events, command_digest=episode.command_digest, recording=episode.recording,
+            profile=episode.profile,
         )
 
 
 def run_suture(scenario: ScenarioBase, seed: int, controller: str = "traditional",
                skill: str | SutureSkill = "expert", out_dir: Path | None = None, model: Path | None = None,
                throws: int | None = None, hooks: Sequence[TickHook] = (), record_images: float = 10.0,
-               live: Mirror | None = None, camera_process: bool = True) -> SutureResult:
+               live: Mirror | None = None, camera_process: bool = True, profile: bool = False) -> SutureResult:
     """Run the suture to completion or to the scenario's time limit; see the module docstring.
 
     `skill` names a preset level (or is a `SutureSkill`, reported as "custom"); `model` is a
     recogniser file (C-IAC then follows the online classifier, and its accuracy is measured
-    for either controller); `throws` runs only the first N throws; the rest (`camera_process` too) as in
+    for either controller); `throws` runs only the first N throws; the rest (`camera_process`, `profile`) as in
     `harness.lockstep.episode.run_episode` (the report itself: `harness.suture.report`)."""
     task = SutureRun(scenario, seed, controller, skill, model, throws)
     return run_episode(scenario, task, seed, hooks=hooks, out_dir=out_dir, record_images=record_images, live=live,
-                       camera_process=camera_process)
+                       camera_process=camera_process, profile=profile)
 
 
 def _surgeme(now: float, operator: SutureOperator, recogniser) -> dict:
