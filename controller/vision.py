@@ -101,6 +101,14 @@ class _Track:
     box: tuple[int, int, int, int]  # x0, y0, x1, y1 of the last detection, px
 
 
+@dataclass(frozen=True)
+class TrackerMemory:
+    """A `MarkerTracker`'s state: the last accepted pose of each target and the last frame's fingerprint."""
+
+    tracks: dict[str, _Track]
+    last_frame: tuple[int, float, np.ndarray] | None
+
+
 def _pose(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(rvec)[0]
@@ -142,6 +150,15 @@ class MarkerTracker:
         self._T_board_task = np.linalg.inv(markers.T_TASK_BOARD)
         self._tracks: dict[str, _Track] = {}
         self._last_frame: tuple[int, float, np.ndarray] | None = None
+
+    # --- memory ---------------------------------------------------------------------
+    def memory(self) -> TrackerMemory:
+        """What the next frame's verdicts depend on besides the frame: cheap to keep (nothing in
+        it is changed in place), so a caller that tracked frames ahead of time can go back."""
+        return TrackerMemory(dict(self._tracks), self._last_frame)
+
+    def restore(self, memory: TrackerMemory) -> None:
+        self._tracks, self._last_frame = dict(memory.tracks), memory.last_frame
 
     # --- feed health ----------------------------------------------------------------
     def _feed_refusal(self, frame: Frame, now: float | None) -> Refusal | None:

@@ -19,8 +19,11 @@ is read, in capture order, within a tick of t + latency, so its staleness at rea
 known then (fresh, or stale: a frozen frame's old timestamp) and it is tracked at once.
 Otherwise (a jittery feed, an earlier frame still waiting to be read, a staleness too near
 its limit to call) the child keeps the drawn frame and tracks it when the controller reads
-it, at the reading time. `process` checks that a speculated frame is read as assumed and
-raises if not, so a wrong guess can never pass silently.
+it, at the reading time. `process` checks that the frames tracked ahead are read as
+assumed. When one is not (a fault injected into the controller's feed delays or drops
+frames), the child's tracker goes back to its memory before that frame
+(`MarkerTracker.restore`), tracks what was really read, and from then on every frame is
+tracked when read: the results stay those of the inline tracker.
 
 With a recording, the tick waits for each drawn frame (its truth and, for the image
 channel, its pixels) so that every message is written when it would be inline.
@@ -40,7 +43,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from controller.vision import MarkerTracker, TrackerLimits, VisionResult
+from controller.vision import MarkerTracker, TrackerLimits, TrackerMemory, VisionResult
 from firmware_io.endoscope import CameraModel, Frame
 from harness.emulators.endoscope import Occluder, RenderedFrame, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FramePlan
@@ -53,8 +56,8 @@ STAND_IN = np.zeros((1, 1, 3), np.uint8)
 STAND_IN.flags.writeable = False
 #: how a drawn frame is tracked: at once (fresh or stale at its reading), when read, or never (lost on the link)
 FRESH, STALE, WHEN_READ, NEVER = "fresh", "stale", "when read", "never"
-#: drawn frames the child keeps for tracking when read (frames in flight are a few)
-_KEPT = 64
+#: drawn frames the child keeps for tracking when read or again (0.8 s at 30 Hz; frames in flight are a few)
+_KEPT = 24
 #: the child's niceness over the tick loop's
 _NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
@@ -79,15 +82,22 @@ def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: Track
     from harness.lockstep.camera_link import scenario_endoscope  # the module that imports this one
 
     endoscope, tracker = scenario_endoscope(scenario, seed), MarkerTracker(camera, limits)
-    kept: OrderedDict[int, Frame] = OrderedDict()
+    kept: OrderedDict[int, Frame] = OrderedDict()  # drawn frames that may still be tracked (again)
+    memories: OrderedDict[int, TrackerMemory] = OrderedDict()  # the tracker before each frame tracked ahead
     draw_s, track_s = array("d"), array("d")
+    epoch = 0
     drawn.send("ready")
 
     def track(frame: Frame, now: float | None) -> None:
         t0 = perf_counter()
         result = tracker.process(frame, now)
         track_s.append(perf_counter() - t0)
-        results.send((frame.sequence, result))
+        results.send((epoch, frame.sequence, result))
+
+    def keep(store: OrderedDict, sequence: int, value: object) -> None:
+        store[sequence] = value
+        while len(store) > _KEPT:
+            store.popitem(last=False)
 
     while True:
         message = jobs.recv()
@@ -100,15 +110,19 @@ def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: Track
                 drawn.send(rendered)
             if rendered.frame is None or mode == NEVER:
                 continue
-            if mode == WHEN_READ:
-                kept[plan.sequence] = rendered.frame
-                while len(kept) > _KEPT:
-                    kept.popitem(last=False)
-            else:
+            keep(kept, plan.sequence, rendered.frame)
+            if mode != WHEN_READ:
+                keep(memories, plan.sequence, tracker.memory())
                 track(rendered.frame, None if mode == FRESH else math.inf)
         elif message[0] == "track":
             _, sequence, now = message
-            track(kept.pop(sequence), now)
+            track(kept[sequence], now)
+        elif message[0] == "rewind":
+            _, back_to, sequence, now = message
+            tracker.restore(memories[back_to])
+            memories.clear()
+            epoch += 1
+            track(kept[sequence], now)
         else:  # close
             drawn.send((draw_s, track_s))
             return
@@ -120,7 +134,7 @@ class CameraWorker:
 
     def __init__(self, scenario: ScenarioBase, seed: int, tracker: MarkerTracker, period: float) -> None:
         latency = scenario.endoscope.latency
-        self._ordered = latency.jitter == 0.0 and latency.reorder == 0.0 and scenario.endoscope.camera.rate_hz * period < 0.5
+        self._ahead = latency.jitter == 0.0 and latency.reorder == 0.0 and scenario.endoscope.camera.rate_hz * period < 0.5
         self.camera, self.limits = tracker.camera, tracker.limits  # what the run's channels read of a tracker
         self._delay, self._period, self._max_age = latency.delay, period, tracker.limits.max_age
         context = multiprocessing.get_context("spawn")
@@ -133,10 +147,12 @@ class CameraWorker:
         for end in (jobs_out, drawn_in, results_in):
             end.close()
         self._jobs, self._drawn, self._results = jobs_in, drawn_out, results_out
-        self._send = threading.Lock()  # the tick's thread sends frames, the vision thread asks for tracking
-        self._speculated: deque[tuple[int, bool]] = deque()  # (sequence, stale) of frames tracked at once
+        self._lock = threading.Lock()  # the tick's thread sends frames, the vision thread asks for tracking
+        self._speculated: deque[tuple[int, bool]] = deque()  # (sequence, stale) of frames tracked ahead
         self._when_read: set[int] = set()
+        self._epoch = 0  # results of a rewound epoch are not the controller's
         self._ready: dict[int, VisionResult] = {}
+        self.rewinds = 0
         self.draw_s = self.track_s = array("d")  # the child's times per frame, once closed
         self._closed = False
         if self._drawn.recv() != "ready":  # started (its imports and textures) before the run's clock starts
@@ -145,7 +161,7 @@ class CameraWorker:
     def _mode(self, now: float, plan: FramePlan, delivered: bool) -> str:
         if not delivered:
             return NEVER
-        if not self._ordered or self._when_read:
+        if not self._ahead or self._when_read:
             return WHEN_READ
         age = now - plan.timestamp + self._delay  # at the reading, up to a tick (and float rounding) more
         if age + 2 * self._period <= self._max_age - _MARGIN:
@@ -158,32 +174,43 @@ class CameraWorker:
                delivered: bool, wait: bool) -> RenderedFrame | None:
         """Send frame `plan` (captured at `now`; `delivered`: the link kept it) to be drawn from
         `poses`; with `wait`, the drawn frame (truth and pixels) once the child has it."""
-        mode = self._mode(now, plan, delivered)
-        if mode in (FRESH, STALE):
-            self._speculated.append((plan.sequence, mode == STALE))
-        elif mode == WHEN_READ:
-            self._when_read.add(plan.sequence)
-        with self._send:
-            self._jobs.send(("frame", plan, poses, _frozen(scene), mode, wait))
+        scene = _frozen(scene)
+        with self._lock:
+            mode = self._mode(now, plan, delivered)
+            if mode in (FRESH, STALE):
+                self._speculated.append((plan.sequence, mode == STALE))
+            elif mode == WHEN_READ:
+                self._when_read.add(plan.sequence)
+                self._when_read.discard(plan.sequence - _KEPT)  # never read (a newer frame overtook it): forgotten
+            self._jobs.send(("frame", plan, poses, scene, mode, wait))
         return self._drawn.recv() if wait else None
 
     def process(self, frame: Frame, now: float | None = None) -> VisionResult:
         """The child's result for `frame`, read by the controller at `now` (`MarkerTracker.process`'s place)."""
         sequence = frame.sequence
-        if sequence in self._when_read:
-            self._when_read.discard(sequence)
-            with self._send:
+        stale = now is not None and now - frame.timestamp > self._max_age
+        with self._lock:
+            speculated = self._speculated
+            if speculated and speculated[0] == (sequence, stale):
+                speculated.popleft()
+            elif speculated:  # the frame tracked ahead at the head was not read as assumed: go back before it
+                self._when_read.update(s for s, _ in speculated)
+                self._when_read.discard(sequence)
+                back_to = speculated[0][0]
+                speculated.clear()
+                self._ahead, self._epoch, self.rewinds = False, self._epoch + 1, self.rewinds + 1
+                self._ready.clear()
+                self._jobs.send(("rewind", back_to, sequence, now))
+            elif sequence in self._when_read:
+                self._when_read.discard(sequence)
                 self._jobs.send(("track", sequence, now))
-        else:
-            stale = now is not None and now - frame.timestamp > self._max_age
-            head = self._speculated.popleft() if self._speculated else None
-            if head != (sequence, stale):
-                raise RuntimeError(f"camera process: frame {sequence} read at {now} (stale {stale}), but frame and "
-                                   f"staleness {head} were assumed when it was drawn")
+            else:
+                raise RuntimeError(f"camera process: frame {sequence} was never sent to be tracked")
         ready = self._ready
         while sequence not in ready:
-            done, result = self._results.recv()
-            ready[done] = result
+            epoch, done, result = self._results.recv()
+            if epoch == self._epoch:
+                ready[done] = result
         return ready.pop(sequence)
 
     def close(self) -> None:
@@ -192,7 +219,7 @@ class CameraWorker:
             return
         self._closed = True
         try:
-            with self._send:
+            with self._lock:
                 self._jobs.send(("close",))
             self.draw_s, self.track_s = self._drawn.recv()  # every drawn frame asked for was taken
         except (EOFError, OSError, BrokenPipeError):
