@@ -1,0 +1,35 @@
+"""`ciac-harness bench` on the suture with everything on: its keys and per-part table, every
+figure a finite number (the timings themselves are never asserted)."""
+from __future__ import annotations
+
+import json
+import math
+
+from harness.benchmarks.lockstep import PARTS, lockstep_figures
+from harness.cli import main as cli_main
+
+KEYS = ("real_time_factor", "controller_update_median_us", "controller_update_p99_us", "master_links_median_us",
+        "physics_median_us", "physics_only_s", "physics_only_real_time_factor", "run_to_physics_ratio")
+
+
+def test_the_suture_bench_has_the_keys_and_a_finite_table_for_every_part():
+    figures = lockstep_figures("four-throw-suture", floor_ticks=0, controller="ciac", time_limit=3.3)  # the classifier runs once its 3 s window is full
+    assert figures["scenario"] == "four-throw-suture" and figures["ticks"] == 3300
+    assert all(math.isfinite(figures[key]) and figures[key] > 0 for key in KEYS)
+    table = figures["parts"]
+    assert list(table) == [label for label, _, _ in PARTS]
+    assert all(table[label]["count"] == 3300 for label, _, per in PARTS if per == "tick")
+    for label in ("camera render (process)", "marker detection (worker)"):
+        assert table[label]["count"] >= 90 and math.isfinite(table[label]["median_us"])  # 30 Hz
+    assert table["recogniser forward pass (worker)"]["count"] >= 1
+    assert all(math.isfinite(row["total_s"]) and row["total_s"] >= 0 for row in table.values())
+
+
+def test_the_command_prints_the_table_and_writes_the_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert cli_main(["bench", "--time-limit", "0.2", "--floor-ticks", "20", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "controller update" in printed and "whole tick" in printed
+    figures = json.loads(out.read_text())
+    assert figures["scenario"] == "target-reaching" and figures["parts"]["camera render (process)"]["count"] == 0
+    assert all(math.isfinite(figures[key]) for key in (*KEYS, "floor_total_us", "logic_us_per_tick"))
