@@ -11,6 +11,10 @@ random with a seed) it adds, per frame:
   frozen frames (the last image again with its old, stale timestamp), and bursts of
   either (a time window, or random bursts of `burst_frames`).
 
+Each frame is first planned (`plan`: its faults, sequence number and timestamp, decided
+without drawing) and then drawn (`draw`); `capture` does both. The lock-step camera plans
+on the tick and draws in a worker process (`harness.lockstep.camera_process`).
+
 Every frame's `FrameTruth` records what was hidden (measured on the drawn polygons by
 the renderer) and which faults were active; `log` keeps them all for the recording.
 """

@@ -6,8 +6,10 @@ like the video pipeline of the lab. `DelayedFrames` is that `FrameSource` (the r
 the controller on it: `Rig.frames`); `LockstepCamera` renders from the ground truth when a
 frame is due and feeds it (with the scene's own occluders, such as the suture needle,
 drawn into every frame), and hands each rendered frame to the run's Foxglove channels,
-which record some as images. `endoscope_model` is the calibration both the rendering and
-the bench's camera section use.
+which record some as images; with `process` (the episode's default) it only plans each
+frame on the tick and a worker process draws it and tracks its markers during the latency
+(`harness.lockstep.camera_process`). `endoscope_model` is the calibration both the
+rendering and the bench's camera section use.
 """
 from __future__ import annotations
 

@@ -39,7 +39,7 @@ from collections import OrderedDict, deque
 from collections.abc import Sequence
 from multiprocessing.connection import Connection
 from time import perf_counter
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -64,6 +64,7 @@ _NICE = 5
 _MARGIN = 1e-6
 
 
+@runtime_checkable
 class Snapshot(Protocol):
     """A scene occluder that draws from live state (the needle) gives a picklable copy of what it draws now."""
 
@@ -71,7 +72,7 @@ class Snapshot(Protocol):
 
 
 def _frozen(occluders: Sequence[Occluder | SceneOccluder]) -> list[Occluder | SceneOccluder]:
-    return [occ.snapshot() if hasattr(occ, "snapshot") else occ for occ in occluders]
+    return [occ.snapshot() if isinstance(occ, Snapshot) else occ for occ in occluders]
 
 
 def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: TrackerLimits, jobs: Connection,
