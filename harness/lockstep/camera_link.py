@@ -21,7 +21,7 @@ from firmware_io.endoscope import CameraModel, Frame, NewestFrame
 from harness.emulators.endoscope import EmulatedEndoscope, Occluder, RenderedFrame, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FaultyEndoscope
 from harness.emulators.latency import DelayLine, LinkImpairment
-from harness.lockstep.camera_process import STAND_IN, CameraWorker
+from harness.lockstep.camera_process import STAND_IN, CameraWorker, can_start
 from harness.recording import Recorder
 
 if TYPE_CHECKING:
@@ -73,7 +73,7 @@ class LockstepCamera:
     the rig's `frames` (the controller's feed; the rig has them when the scenario's
     endoscope is enabled). With `process`, the drawing and the controller's marker
     tracking run in a worker process during the latency (`camera_process`: the same
-    results); the rig's `close` stops it."""
+    results; inline in a job pool's worker); the rig's `close` stops it."""
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None,
@@ -88,7 +88,7 @@ class LockstepCamera:
         self.occluders = tuple(occluders)
         self.channels = channels  # records the rendered frames as images at its own rate
         self.worker: CameraWorker | None = None
-        if process:
+        if process and can_start():
             camera = rig.controller.camera
             self.worker = CameraWorker(scenario, seed, camera.tracker, scenario.period)
             rig.resources.callback(self.worker.close)

@@ -25,6 +25,8 @@ frames), the child's tracker goes back to its memory before that frame
 (`MarkerTracker.restore`), tracks what was really read, and from then on every frame is
 tracked when read: the results stay those of the inline tracker.
 
+A job pool's worker process (daemonic) cannot start it: there the camera runs inline.
+
 With a recording, the tick waits for each drawn frame (its truth and, for the image
 channel, its pixels) so that every message is written when it would be inline.
 """
@@ -62,6 +64,12 @@ _KEPT = 24
 _NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
 _MARGIN = 1e-6
+
+
+def can_start() -> bool:
+    """Whether this process may start the camera process: not from a daemonic one (a job pool's
+    worker), where the pool's runs already fill the cores and the camera stays inline."""
+    return not multiprocessing.current_process().daemon
 
 
 @runtime_checkable
