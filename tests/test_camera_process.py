@@ -2,8 +2,11 @@
 give: the same command digest, C-IAC record and truth on a short suture with everything on;
 the same results, tick for tick, on feeds whose frames are tracked ahead (frozen and dropped
 frames, a lossy link), tracked when read (a jittery link), and after a fault delays the
-controller's feed (the child's tracker goes back and tracks what was read)."""
+controller's feed (the child's tracker goes back and tracks what was read). A job pool's
+worker keeps the camera inline."""
 from __future__ import annotations
+
+import multiprocessing
 
 import numpy as np
 
@@ -11,7 +14,7 @@ from controller.vision import Refusal
 from harness.emulators.endoscope_faults import EndoscopeFaults, FeedFault, RandomFeedFaults
 from harness.emulators.latency import LinkImpairment
 from harness.faults.camera_faults import LateFrames
-from harness.lockstep.camera_process import CameraWorker
+from harness.lockstep.camera_process import CameraWorker, can_start
 from harness.lockstep.episode import run_episode
 from harness.reaching.runner import ReachingRun
 from harness.recording import read_messages
@@ -100,3 +103,18 @@ def test_a_feed_delayed_after_the_fact_rewinds_the_child_once_and_keeps_the_inli
     worker, seen = _same(tmp_path, latency=LinkImpairment(delay=0.033), late_from=0.6)
     assert worker.rewinds == 1 and any(s[3] == Refusal.STALE for s in seen)
 
+
+
+def _report(queue) -> None:
+    queue.put(can_start())
+
+
+def test_a_job_pool_worker_keeps_the_camera_inline():
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    worker = context.Process(target=_report, args=(queue,), daemon=True)  # as the study's pool workers are
+    worker.start()
+    try:
+        assert queue.get(timeout=120) is False and can_start()
+    finally:
+        worker.join()
