@@ -30,13 +30,15 @@ R = TypeVar("R")
 
 def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequence[TickHook] = (),
                 out_dir: Path | None = None, record_images: float = 10.0, live: Mirror | None = None,
-                profile: bool = False) -> R:
+                profile: bool = False, camera_process: bool = True) -> R:
     """Run `task` until it is done or the scenario's time limit; returns `task.result(...)`.
 
     `hooks` act around every tick (fault injection); with `out_dir` an MCAP recording
     `run.mcap` is written there with endoscope images at `record_images` Hz (0: none), its
     `/events` as they happen, and every message also goes to `live` (a viewer) when given;
-    `profile` times the parts of every tick (`Rig.profile`)."""
+    `profile` times the parts of every tick (`Rig.profile`); `camera_process` draws the
+    endoscope's frames and tracks their markers in a worker process (the same results as
+    inline: `harness.lockstep.camera_process`)."""
     rig = build_rig(scenario, seed, task.start_joints(), task=task.bench())
     recorder = Recorder(out_dir / RECORDING, live=live) if out_dir is not None else None
     log = EventLog(rig, recorder) if recorder is not None else None
@@ -45,8 +47,8 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                     if recorder is not None else None)
         rig.profile = TickProfile() if profile else None
         occluders = task.reset(rig)
-        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=occluders, channels=channels)
-                  if scenario.endoscope.enabled else None)
+        camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=occluders, channels=channels,
+                                 process=camera_process) if scenario.endoscope.enabled else None)
         display: DelayLine[V] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen: V | None = None
@@ -55,19 +57,24 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
         if log is not None:
             log.mark(rig.clock.now(), "run_start", task.describe())
             channels.start(rig.clock.now())
+        timed = rig.profile
         while not task.done and rig.clock.now() < scenario.time_limit:
+            t0 = time.perf_counter() if timed else 0.0
             now = rig.clock.advance(scenario.period)
             ticks += 1
             for shown in display.pop_due(now):
                 seen = shown
             hands = task.hands(now, seen)
+            t1 = time.perf_counter() if timed else 0.0
             if camera is not None:
                 camera.step(now)
+            t2 = time.perf_counter() if timed else 0.0
             for hook in hooks:
                 hook.before_tick(now, rig, hands)
             rig.tick(now, scenario.period, hands)
             for hook in hooks:
                 hook.after_tick(now, rig)
+            t3 = time.perf_counter() if timed else 0.0
             if recorder is not None:
                 record_commands(recorder, rig)
                 log.after_tick()
@@ -76,6 +83,9 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                 display.push(now, shown)
             if recorder is not None and ticks % record_every == 0:
                 task.record(now, ticks, recorder, channels)
+            if timed:
+                t4 = time.perf_counter()
+                timed.around(t2 - t1, t1 - t0 + t4 - t3, t4 - t0)
         end = rig.clock.now()
         events = run_events(rig)
         if log is not None:
@@ -85,6 +95,8 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
             recorder.close()
         rig.close()
     wall = time.perf_counter() - wall_start
+    if rig.profile is not None:
+        rig.profile.workers(rig.controller, camera.worker if camera is not None else None)
     return task.result(Episode(
         ticks=ticks, sim_time_s=end, wall_time_s=wall, events=events,
         command_digest=recorder.command_digest if recorder is not None else "",
