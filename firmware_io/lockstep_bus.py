@@ -5,8 +5,11 @@ every message for every receiver and passes it through a locking `queue.Queue`: 
 a third of a lock-step millisecond with four joint-bus frames per tick. This bus keeps
 the same semantics where the harness relies on them (every other bus on the channel
 receives each frame, in order; a bus does not hear its own frames unless asked; a
-blocking `recv` waits up to its timeout, on the monotonic clock: only dry runs block) and pays for one shallow `can.Message` per
-receiver and a deque. Timestamps are the sender's (the runner's simulated clock sets
+blocking `recv` waits up to its timeout, on the monotonic clock: only dry runs block) and pays for one
+`can.Message` per receiver, built by the compiled `message_copy` (a keyword call of
+`can.Message` was most of a frame's cost), and a deque. A `recv` with a frame waiting and no
+filters set takes it straight from the deque; anything else goes through python-can's
+`BusABC.recv` (filters, timeouts). Timestamps are the sender's (the runner's simulated clock sets
 none: nothing here reads the wall clock to stamp a frame).
 
 It registers as a python-can interface through the `can.interface` entry point in
@@ -22,6 +25,9 @@ from collections import deque
 from typing import Any
 
 import can
+from can.bus import LOG
+
+from firmware_io._psm_wire import message_copy
 
 _channels: dict[Any, list[LockstepBus]] = {}
 _channels_lock = threading.Lock()
@@ -45,12 +51,7 @@ class LockstepBus(can.BusABC):
             self._peers.append(self)
 
     def _deliver(self, msg: can.Message, from_self: bool) -> None:
-        self._inbox.append(can.Message(
-            timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
-            is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, channel=self.channel_id,
-            dlc=msg.dlc, data=bytearray(msg.data), is_fd=msg.is_fd, is_rx=not from_self, bitrate_switch=msg.bitrate_switch,
-            error_state_indicator=msg.error_state_indicator,
-        ))
+        self._inbox.append(message_copy(msg, self.channel_id, not from_self))
         if self._waiting:  # set after the append: a waiter that looked first is woken
             self._arrived.set()
 
@@ -60,6 +61,17 @@ class LockstepBus(can.BusABC):
         for peer in self._peers:
             if peer is not self or self.receive_own_messages:
                 peer._deliver(msg, peer is self)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """python-can's `recv`, without its clock reads and calls when the answer is already known."""
+        inbox = self._inbox
+        if self._open and self._filters is None and (inbox or timeout == 0):
+            if not inbox:
+                return None
+            msg = inbox.popleft()
+            LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+            return msg
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self._open:

@@ -117,6 +117,7 @@ class PsmClient:
     def __init__(self, bus: can.BusABC, arm: int, clock: Clock, kinematics: Kinematics | None = None) -> None:
         self._bus = bus
         self._codec = PsmCodec(arm)
+        self._setpoint_message = self._codec.setpoint_message
         self._clock = clock
         self._kinematics = kinematics
         self.arm = arm
@@ -148,22 +149,21 @@ class PsmClient:
             self.rejected["recv_error"] += 1
 
     def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
-        if isinstance(frame, str):
+        cls = frame.__class__
+        if cls is StateFrame:  # the 1 kHz frame first, handled here
+            last = self._state
+            if last is not None and not 0 < (frame.sequence - last.sequence) % 65536 < 32768:
+                self.rejected["stale_sequence"] += 1
+            else:
+                self._state, self._state_time, self._measured = frame, now, None
+        elif cls is str:
             self.rejected[frame] += 1
-        elif isinstance(frame, StateFrame):
-            self._on_state(frame, now)
-        elif isinstance(frame, HeartbeatFrame):
+        elif cls is HeartbeatFrame:
             self._on_heartbeat(frame, now)
-        elif isinstance(frame, FaultFrame):  # the arm is in FAULT now, not at its next heartbeat
+        elif cls is FaultFrame:  # the arm is in FAULT now, not at its next heartbeat
             self.fault, self._robot_state = FaultReport(frame.code, frame.joint, frame.value, now), "FAULT"
         else:  # a SETPOINT or COMMAND of this arm sent by someone else
             self.rejected["unexpected_frame"] += 1
-
-    def _on_state(self, frame: StateFrame, now: float) -> None:
-        if self._state is not None and not 0 < (frame.sequence - self._state.sequence) % 65536 < 32768:
-            self.rejected["stale_sequence"] += 1
-            return
-        self._state, self._state_time, self._measured = frame, now, None
 
     def _on_heartbeat(self, frame: HeartbeatFrame, now: float) -> None:
         if frame.counter == self._heartbeat_counter and frame.state == self._robot_state:
@@ -247,9 +247,9 @@ class PsmClient:
         problem = limit_violation(values, jaw)
         if problem is not None:
             raise ValueError(f"PSM{self.arm} servo_jp refused: {problem[1]}")
-        self._setpoint_seq = (self._setpoint_seq + 1) & 0xFFFF
+        self._setpoint_seq = seq = (self._setpoint_seq + 1) & 0xFFFF
         values.append(jaw)
-        self._send(self._codec.setpoint(self._setpoint_seq, values))
+        self._send(self._setpoint_message(seq, values))
         self._setpoint_values, self._setpoint_time, self._setpoint = values, self._clock.now(), None
 
     def servo_cp(self, T: np.ndarray, jaw: float) -> None:

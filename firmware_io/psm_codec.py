@@ -4,8 +4,8 @@ The DBC file is the specification: cantools parses it and `firmware_io.dbc_layou
 compiles each message's packing from cantools' signal definitions, so the client and
 the PSM emulator (and a lab firmware built from the same DBC) cannot disagree on a
 layout. Each arm's frames sit at 0x100 * arm + offset, so one shared bus also works.
-Every signal has scale 1 and offset 0; the codec wraps counters, checks finiteness and
-looks up the enum names (VAL_ tables) itself.
+Every signal has scale 1 and offset 0; the codec wraps counters, and the compiled layouts
+check finiteness (SETPOINT, STATE) and look up the enum names (VAL_ tables).
 
 `decode` never raises: it returns a frame tuple, None for a frame that is not this
 arm's business, or a short reason string that callers count.
@@ -21,7 +21,7 @@ from typing import NamedTuple
 import can
 import cantools
 
-from firmware_io.dbc_layout import compile_layout
+from firmware_io.dbc_layout import compile_layout, signal_names
 from firmware_io.psm_limits import JOINT_NAMES
 
 #: The seven bus joints: the six arm joints, then the jaw.
@@ -66,7 +66,7 @@ def load_database() -> cantools.database.can.Database:
         return cantools.database.load_file(str(path))
 
 
-#: the signals of each message kind, in the order `MessageLayout` packs them (start bit)
+#: the signals of each message kind, in the order its layout packs them (start bit)
 _SIGNALS: dict[str, tuple[str, ...]] = {
     "COMMAND": ("sequence", "command"),
     "FAULT": ("code", "joint", "value"),
@@ -75,13 +75,12 @@ _SIGNALS: dict[str, tuple[str, ...]] = {
     "HEARTBEAT": ("counter", "state"),
 }
 _KINDS = tuple(_SIGNALS)
-
-
-def _finite(values: tuple[float, ...]) -> bool:
-    # One sum instead of a call per value: NaN or +-inf anywhere makes s - s NaN.
-    # float32 values cannot overflow a float64 sum of 14 terms.
-    s = sum(values)
-    return s - s == 0.0
+#: how the 1 kHz kinds decode: their frame tuple's fields (0: a value, n: a tuple of n);
+#: their floats must be finite. The others decode flat, and FAULT is finished in Python.
+_SHAPES = {"SETPOINT": (0, len(BUS_JOINTS)), "STATE": (0, len(BUS_JOINTS), len(BUS_JOINTS))}
+#: the enum signals the layout itself names (FAULT's code is named in Python: an unknown
+#: code still makes a fault frame, not a "bad_enum")
+_ENUMS = {"COMMAND": "command", "HEARTBEAT": "state"}
 
 
 class PsmCodec:
@@ -94,25 +93,32 @@ class PsmCodec:
         db = load_database()
         prefix = f"PSM{arm}_"
         messages = {kind: db.get_message_by_name(prefix + kind) for kind in _KINDS}
-        self._layouts = {kind: compile_layout(message) for kind, message in messages.items()}
-        for kind, layout in self._layouts.items():
-            if layout.signal_names != _SIGNALS[kind]:
-                raise ValueError(f"psm.dbc {prefix}{kind} has signals {layout.signal_names}, expected {_SIGNALS[kind]}")
+        for kind, message in messages.items():
+            if signal_names(message) != _SIGNALS[kind]:
+                raise ValueError(f"psm.dbc {prefix}{kind} has signals {signal_names(message)}, expected {_SIGNALS[kind]}")
+        self._command_names = self._choices(messages["COMMAND"], "command")
+        self._fault_names = self._choices(messages["FAULT"], "code")
+        self._fault_values = {v: k for k, v in self._fault_names.items()}
+        self._state_names = self._choices(messages["HEARTBEAT"], "state")
+        frames = {"COMMAND": CommandFrame, "SETPOINT": SetpointFrame, "STATE": StateFrame, "HEARTBEAT": HeartbeatFrame}
+        names = {"COMMAND": self._command_names, "HEARTBEAT": self._state_names}
+        self._layouts = {
+            kind: compile_layout(
+                message, shape=_SHAPES.get(kind), finite=kind in _SHAPES, frame=frames.get(kind),
+                enums={_ENUMS[kind]: names[kind]} if kind in _ENUMS else None,
+            )
+            for kind, message in messages.items()
+        }
         self.command_id = messages["COMMAND"].frame_id
         self.fault_id = messages["FAULT"].frame_id
         self.setpoint_id = messages["SETPOINT"].frame_id
         self.state_id = messages["STATE"].frame_id
         self.heartbeat_id = messages["HEARTBEAT"].frame_id
-        self._kind_of = {message.frame_id: kind for kind, message in messages.items()}
+        self._layout_of = {message.frame_id: self._layouts[kind] for kind, message in messages.items()}
+        self._fault_layout = self._layouts["FAULT"]
         self._known_ids = frozenset(m.frame_id for m in db.messages)
-        self._command_names = self._choices(messages["COMMAND"], "command")
-        self._command_values = {v: k for k, v in self._command_names.items()}
-        self._fault_names = self._choices(messages["FAULT"], "code")
-        self._fault_values = {v: k for k, v in self._fault_names.items()}
-        self._state_names = self._choices(messages["HEARTBEAT"], "state")
-        self._state_values = {v: k for k, v in self._state_names.items()}
-        self._pack_setpoint = self._layouts["SETPOINT"].pack
-        self._pack_state = self._layouts["STATE"].pack
+        self.setpoint_message = self._layouts["SETPOINT"].message
+        self.state_message = self._layouts["STATE"].message
 
     @staticmethod
     def _choices(message: cantools.database.can.Message, signal: str) -> dict[int, str]:
@@ -127,34 +133,27 @@ class PsmCodec:
         return tuple(self._fault_names.values())
 
     # --- encoding -------------------------------------------------------------------
-    def _frame(self, frame_id: int, data: bytes) -> can.Message:
-        return can.Message(arbitration_id=frame_id, data=data, is_fd=True, bitrate_switch=True, is_extended_id=False)
-
+    # `setpoint_message(sequence, position)` and `state_message(sequence, position,
+    # velocity)` are the compiled layouts' own builders (the 1 kHz frames): the same as
+    # `setpoint` and `state` for a sequence already in 0-65535.
     def setpoint(self, sequence: int, position: Sequence[float]) -> can.Message:
         """SETPOINT with 7 values (joints then jaw); the caller has checked them."""
-        if len(position) != len(BUS_JOINTS):
-            raise ValueError(f"a setpoint has {len(BUS_JOINTS)} values, got {len(position)}")
-        return self._frame(self.setpoint_id, self._pack_setpoint((sequence & 0xFFFF, *position)))
+        return self.setpoint_message(sequence & 0xFFFF, position)
 
     def state(self, sequence: int, position: Sequence[float], velocity: Sequence[float]) -> can.Message:
         """STATE with 7 positions and 7 velocities (joints then jaw)."""
-        if len(position) != len(BUS_JOINTS) or len(velocity) != len(BUS_JOINTS):
-            raise ValueError(f"a state has {len(BUS_JOINTS)} positions and velocities")
-        return self._frame(self.state_id, self._pack_state((sequence & 0xFFFF, *position, *velocity)))
+        return self.state_message(sequence & 0xFFFF, position, velocity)
 
     def heartbeat(self, counter: int, state: str) -> can.Message:
-        data = self._layouts["HEARTBEAT"].pack((counter & 0xFF, self._state_values[state]))
-        return self._frame(self.heartbeat_id, data)
+        return self._layouts["HEARTBEAT"].message(counter & 0xFF, state)
 
     def command(self, sequence: int, command: str) -> can.Message:
-        data = self._layouts["COMMAND"].pack((sequence & 0xFFFF, self._command_values[command]))
-        return self._frame(self.command_id, data)
+        return self._layouts["COMMAND"].message(sequence & 0xFFFF, command)
 
     def fault(self, code: str, joint: int | None = None, value: float | None = None) -> can.Message:
-        data = self._layouts["FAULT"].pack(
-            (self._fault_values[code], NO_JOINT if joint is None else joint, 0.0 if value is None else value)
+        return self._fault_layout.message(
+            self._fault_values[code], NO_JOINT if joint is None else joint, 0.0 if value is None else value
         )
-        return self._frame(self.fault_id, data)
 
     # --- decoding -------------------------------------------------------------------
     def decode(self, msg: can.Message) -> Frame | str | None:
@@ -162,39 +161,22 @@ class PsmCodec:
         if msg.is_error_frame:  # its id field is an error class, not a frame id
             return "error_frame"
         frame_id = msg.arbitration_id
-        kind = self._kind_of.get(frame_id)
-        if kind is None or msg.is_extended_id:
+        layout = self._layout_of.get(frame_id)
+        if layout is None or msg.is_extended_id:
             return None if frame_id in self._known_ids and not msg.is_extended_id else "unknown_id"
         if msg.is_remote_frame:
             return "remote_frame"
-        layout = self._layouts[kind]
-        data = msg.data
-        if len(data) != layout.length:
-            return "bad_length"
         try:
-            values = layout.unpack(data)
-        except Exception:  # struct or cantools: any failure to unpack is a bad frame
+            frame = layout.decode(msg.data)  # the frame, or bad_length / non_finite / bad_enum
+        except Exception:  # data that is not bytes: any failure to unpack is a bad frame
             return "decode_error"
-        if kind == "STATE":
-            position, velocity = values[1:8], values[8:15]
-            if not (_finite(position) and _finite(velocity)):
-                return "non_finite"
-            return StateFrame(values[0], position, velocity)
-        if kind == "SETPOINT":
-            position = values[1:8]
-            if not _finite(position):
-                return "non_finite"
-            return SetpointFrame(values[0], position)
-        if kind == "HEARTBEAT":
-            state = self._state_names.get(values[1])
-            return "bad_enum" if state is None else HeartbeatFrame(values[0], state)
-        if kind == "COMMAND":
-            command = self._command_names.get(values[1])
-            return "bad_enum" if command is None else CommandFrame(values[0], command)
+        return self._fault_frame(frame) if layout is self._fault_layout and frame.__class__ is tuple else frame
+
+    def _fault_frame(self, values: tuple[int, int, float]) -> FaultFrame:
         # A fault is authoritative even when its details are garbled: keep it, drop the detail.
         code, joint, value = values
         return FaultFrame(
             self._fault_names.get(code, f"UNKNOWN_{code}"),
             joint if joint < len(BUS_JOINTS) else None,
-            float(value) if math.isfinite(value) else None,
+            value if math.isfinite(value) else None,
         )

@@ -7,7 +7,11 @@ Values are the dVRK's (DESIGN.md): limits in rad, and m for the insertion joint.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
+
+from firmware_io._psm_wire import JointLimits
 
 JOINT_NAMES: tuple[str, ...] = (
     "outer_yaw",
@@ -35,20 +39,16 @@ JAW_LIMITS: tuple[float, float] = (-0.698, 1.396)
 #: 0.5 rad yaw and pitch, 0.05 m insertion, 0.6 rad roll and wrist. Read-only.
 TRACKING_TOLERANCE: np.ndarray = np.array([0.5, 0.5, 0.05, 0.6, 0.6, 0.6])
 TRACKING_TOLERANCE.flags.writeable = False
-_LIMITS = tuple((lo, hi) for lo, hi in JOINT_LIMITS.tolist())  # plain floats: checked every ms
 #: Slack on the limits for values that went through float32 on the bus.
 LIMIT_SLACK = 1e-6
+_CHECKS = JointLimits((*JOINT_NAMES, "jaw"), (*JOINT_LIMITS[:, 0].tolist(), JAW_LIMITS[0]),
+                      (*JOINT_LIMITS[:, 1].tolist(), JAW_LIMITS[1]), LIMIT_SLACK, TRACKING_TOLERANCE.tolist())
 
-
-def limit_violation(q: "np.ndarray | list[float] | tuple[float, ...]", jaw: float) -> tuple[int, str] | None:
-    """(index, sentence) of the first non-finite or out-of-limit value, or None if all are fine.
-
-    The index counts the six joints, then the jaw (6), as on the bus.
-    """
-    for i, (name, value, (lo, hi)) in enumerate(zip(JOINT_NAMES, q, _LIMITS)):
-        if not lo - LIMIT_SLACK <= value <= hi + LIMIT_SLACK:  # also catches NaN
-            return i, f"{name} = {value!r} outside [{lo}, {hi}]"
-    lo, hi = JAW_LIMITS
-    if not lo - LIMIT_SLACK <= jaw <= hi + LIMIT_SLACK:
-        return len(JOINT_NAMES), f"jaw = {jaw!r} outside [{lo}, {hi}]"
-    return None
+#: limit_violation(q, jaw) -> (index, sentence) of the first non-finite or out-of-limit value
+#: (within LIMIT_SLACK), or None if all are fine. The index counts the six joints, then the
+#: jaw (6), as on the bus; values of q past the six joints are not read (a bus frame's seven
+#: values may be passed whole). Compiled: the client, the PSM and the controller check every ms.
+limit_violation: Callable[[Sequence[float], float], tuple[int, str] | None] = _CHECKS.violation
+#: tracking_violation(setpoint, measured) -> (joint, |setpoint - measured|) of the first of the
+#: six joints beyond TRACKING_TOLERANCE, or None (the jaw, gripping, is not supervised).
+tracking_violation: Callable[[Sequence[float], Sequence[float]], tuple[int, float] | None] = _CHECKS.tracking

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import tempfile
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
 import can
@@ -41,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from firmware_io.bus_drain import drain
 from firmware_io.psm_codec import BUS_JOINTS, CommandFrame, PsmCodec, SetpointFrame
-from firmware_io.psm_limits import JOINT_NAMES, TRACKING_TOLERANCE, limit_violation
+from firmware_io.psm_limits import limit_violation, tracking_violation
 from harness.emulators.cable_stretch import CableStretch
 from harness.emulators.psm_urdf import EFFORT, TOOL_TIP_LINK, psm_urdf
 from harness.emulators.pybullet_quiet import p
@@ -139,6 +140,7 @@ class EmulatedPsm:
     ) -> None:
         self.world, self.arm, self._bus = world, arm, bus
         self._codec = PsmCodec(arm)
+        self._state_message = self._codec.state_message
         self.faults = faults or PsmFaultKnobs()
         self.cable_stretch = cable_stretch or CableStretch()
         self.watchdog, self.boot_time = watchdog, boot_time
@@ -158,7 +160,7 @@ class EmulatedPsm:
         true = self.true_joint_positions().tolist()
         self._load: tuple[float, ...] = (0.0,) * 7
         self._measured: list[float] = self.cable_stretch.measured(true)
-        self._setpoint: list[float] = list(self._measured)
+        self._setpoint: Sequence[float] = list(self._measured)  # 7 encoder values, as the last SETPOINT said
         self._setpoint_time = 0.0
         self._hold: list[float] = true
         self._sent_target: list[float] | None = None
@@ -183,7 +185,7 @@ class EmulatedPsm:
         values = [*np.asarray(q, dtype=float).tolist(), float(jaw)]
         if len(values) != 7:
             raise ValueError(f"PSM{self.arm} reset_joints needs 6 joint values, got {len(values) - 1}")
-        problem = limit_violation(values[:6], values[6])
+        problem = limit_violation(values, values[6])
         if problem is not None:
             raise ValueError(f"PSM{self.arm} reset_joints: {problem[1]}")
         for index, value in zip(self._joints, values):
@@ -214,7 +216,7 @@ class EmulatedPsm:
         self._maybe_heartbeat(round(now * 1e9))  # first, so a BOOT heartbeat precedes renumbered STATEs
         if not self.faults.drop_feedback:
             self._state_seq = (self._state_seq + 1) & 0xFFFF
-            self._send(self._codec.state(self._state_seq, self._measured, velocity))
+            self._send(self._state_message(self._state_seq, self._measured, velocity))
         self._command_motors()
 
     def _read_bus(self, now: float) -> None:
@@ -264,22 +266,19 @@ class EmulatedPsm:
             self.rejected["stale_sequence"] += 1
             return
         values = frame.position
-        problem = limit_violation(values[:6], values[6])
+        problem = limit_violation(values, values[6])
         if problem is not None:
             self._fault("JOINT_LIMIT", problem[0], values[problem[0]])
             return
-        self._setpoint, self._setpoint_seq, self._setpoint_time = list(values), frame.sequence, now
+        self._setpoint, self._setpoint_seq, self._setpoint_time = values, frame.sequence, now
 
     def _supervise(self, now: float) -> None:
-        measured = self._measured
         if now - self._setpoint_time > self.watchdog:
             self._fault("WATCHDOG", value=now - self._setpoint_time)
             return
-        for i in range(len(JOINT_NAMES)):  # the jaw may be blocked by what it grips: not supervised
-            error = abs(self._setpoint[i] - measured[i])
-            if error > TRACKING_TOLERANCE[i]:
-                self._fault("TRACKING_ERROR", i, error)
-                return
+        tracking = tracking_violation(self._setpoint, self._measured)  # the jaw may be blocked by what it grips
+        if tracking is not None:
+            self._fault("TRACKING_ERROR", *tracking)
 
     def _fault(self, code: str, joint: int | None = None, value: float | None = None) -> None:
         self._leave_enabled()
