@@ -69,7 +69,8 @@ class LockstepBus(can.BusABC):
             if not inbox:
                 return None
             msg = inbox.popleft()
-            LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+            if LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):  # python-can's trace, at its cost only when on
+                LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
             return msg
         return super().recv(timeout)
 

@@ -16,6 +16,7 @@ cable-driven wrist stretches most). Compliance defaults to zero.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import add, sub
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -44,7 +45,7 @@ class CableStretchConfig(BaseModel):
 
 
 class CableStretch:
-    """measured = true + constant offset + compliance * load, per joint (plain floats: 1 kHz path)."""
+    """measured = true + constant offset + compliance * load, per joint (plain floats and `map`: 1 kHz path)."""
 
     def __init__(self, config: CableStretchConfig | None = None) -> None:
         self.config = config or CableStretchConfig()
@@ -58,7 +59,8 @@ class CableStretch:
         """Encoder readings for the true joint values `q_true` (7) under motor `load` (7, optional)."""
         if self._loaded and load is not None:
             return [q + o + c * f for q, o, c, f in zip(q_true, self.offsets, self._compliance, load, strict=True)]
-        return [q + o for q, o in zip(q_true, self.offsets, strict=True)]
+        _require_seven(q_true)
+        return list(map(add, q_true, self.offsets))
 
     def true_for(self, q_measured: Sequence[float], load: Sequence[float] | None = None) -> list[float]:
         """The true joint values at which the encoders read `q_measured` under `load`.
@@ -67,4 +69,10 @@ class CableStretch:
         """
         if self._loaded and load is not None:
             return [q - o - c * f for q, o, c, f in zip(q_measured, self.offsets, self._compliance, load, strict=True)]
-        return [q - o for q, o in zip(q_measured, self.offsets, strict=True)]
+        _require_seven(q_measured)
+        return list(map(sub, q_measured, self.offsets))
+
+
+def _require_seven(values: Sequence[float]) -> None:
+    if len(values) != 7:
+        raise ValueError(f"cable stretch takes the 7 bus joints, got {len(values)} values")

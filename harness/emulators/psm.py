@@ -34,6 +34,7 @@ from __future__ import annotations
 import tempfile
 from collections import Counter
 from collections.abc import Sequence
+from operator import add
 from pathlib import Path
 
 import can
@@ -147,6 +148,7 @@ class EmulatedPsm:
         self._heartbeat_ns = round(heartbeat_period * 1e9)
         self._cid, self._body = world.client, world.bodies[arm]
         self._joints = world.joint_indices[arm]
+        self._tool_tip = world.tool_tip_index[arm]
         self._gains = ([position_gain] * 7, [velocity_gain] * 7, list(EFFORT))
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
@@ -173,12 +175,11 @@ class EmulatedPsm:
 
     def tool_pose_world(self) -> np.ndarray:
         """True 4x4 pose of the tool-tip link in the world frame, from pybullet."""
-        pos, quat = p.getLinkState(self._body, self.world.tool_tip_index[self.arm],
-                                   computeForwardKinematics=True, physicsClientId=self._cid)[4:6]
-        T = np.eye(4)
-        T[:3, :3] = np.reshape(p.getMatrixFromQuaternion(quat), (3, 3))
-        T[:3, 3] = pos
-        return T
+        pos, quat = p.getLinkState(self._body, self._tool_tip, computeForwardKinematics=True,
+                                   physicsClientId=self._cid)[4:6]
+        r = p.getMatrixFromQuaternion(quat)  # row-major 3x3
+        return np.array(((r[0], r[1], r[2], pos[0]), (r[3], r[4], r[5], pos[1]), (r[6], r[7], r[8], pos[2]),
+                         (0.0, 0.0, 0.0, 1.0)))
 
     def reset_joints(self, q: np.ndarray, jaw: float) -> None:
         """Teleport the arm to `q` (6) and `jaw` at rest (scenario set-up, before enabling)."""
@@ -223,14 +224,15 @@ class EmulatedPsm:
         drain(self._bus, self._codec.decode, self._on_frame, now, self)
 
     def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
-        if isinstance(frame, str):
+        cls = frame.__class__
+        if cls is SetpointFrame:  # the 1 kHz frame first
+            self._on_setpoint(frame, now)
+        elif cls is str:
             self.rejected[frame] += 1
             if msg.arbitration_id == self._codec.setpoint_id and frame in _BAD_SETPOINT_REASONS:
                 if self.state == "ENABLED":
                     self._fault("BAD_SETPOINT")
-        elif isinstance(frame, SetpointFrame):
-            self._on_setpoint(frame, now)
-        elif isinstance(frame, CommandFrame):
+        elif cls is CommandFrame:
             self._on_command(frame, now)
         else:  # STATE, HEARTBEAT or FAULT of this arm from another node
             self.rejected["unexpected_frame"] += 1
@@ -293,7 +295,7 @@ class EmulatedPsm:
         if self.state == "ENABLED":
             # The firmware servoes on its encoders: drive the true joints to where the
             # encoders read setpoint (+ the injected following offset).
-            goal = [s + o for s, o in zip(self._setpoint, self.faults.following_offset)]
+            goal = list(map(add, self._setpoint, self.faults.following_offset))
             target = self.cable_stretch.true_for(goal, self._load)
         else:
             target = self._hold
