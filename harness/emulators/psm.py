@@ -142,6 +142,7 @@ class EmulatedPsm:
         self.world, self.arm, self._bus = world, arm, bus
         self._codec = PsmCodec(arm)
         self._state_message = self._codec.state_message
+        self._decode = self._codec.decode
         self.faults = faults or PsmFaultKnobs()
         self.cable_stretch = cable_stretch or CableStretch()
         self.watchdog, self.boot_time = watchdog, boot_time
@@ -211,17 +212,16 @@ class EmulatedPsm:
             self.state = "DISABLED"
         true, velocity, _, self._load = zip(*p.getJointStates(self._body, self._joints, physicsClientId=self._cid))
         self._measured = self.cable_stretch.measured(true, self._load)
-        self._read_bus(now)
+        drain(self._bus, self._decode, self._on_frame, now, self)
         if self.state == "ENABLED":
             self._supervise(now)
-        self._maybe_heartbeat(round(now * 1e9))  # first, so a BOOT heartbeat precedes renumbered STATEs
+        now_ns = round(now * 1e9)
+        if self._next_heartbeat_ns is None or now_ns >= self._next_heartbeat_ns:
+            self._heartbeat(now_ns)  # first, so a BOOT heartbeat precedes renumbered STATEs
         if not self.faults.drop_feedback:
             self._state_seq = (self._state_seq + 1) & 0xFFFF
             self._send(self._state_message(self._state_seq, self._measured, velocity))
         self._command_motors()
-
-    def _read_bus(self, now: float) -> None:
-        drain(self._bus, self._codec.decode, self._on_frame, now, self)
 
     def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
         cls = frame.__class__
@@ -306,11 +306,10 @@ class EmulatedPsm:
                                     positionGains=kp, velocityGains=kd, forces=force, physicsClientId=self._cid)
         self._sent_target = target
 
-    def _maybe_heartbeat(self, now_ns: int) -> None:
+    def _heartbeat(self, now_ns: int) -> None:
+        """Due at `now_ns` (or the first since boot): the next is one period on."""
         if self._next_heartbeat_ns is None:
             self._next_heartbeat_ns = now_ns
-        if now_ns < self._next_heartbeat_ns:
-            return
         self._next_heartbeat_ns += self._heartbeat_ns
         if self._next_heartbeat_ns <= now_ns:  # fell behind (large period): do not burst
             self._next_heartbeat_ns = now_ns + self._heartbeat_ns
