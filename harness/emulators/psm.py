@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import tempfile
 from collections import Counter
+from collections.abc import Sequence
+from operator import add
 from pathlib import Path
 
 import can
@@ -41,7 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from firmware_io.bus_drain import drain
 from firmware_io.psm_codec import BUS_JOINTS, CommandFrame, PsmCodec, SetpointFrame
-from firmware_io.psm_limits import JOINT_NAMES, TRACKING_TOLERANCE, limit_violation
+from firmware_io.psm_limits import limit_violation, tracking_violation
 from harness.emulators.cable_stretch import CableStretch
 from harness.emulators.psm_urdf import EFFORT, TOOL_TIP_LINK, psm_urdf
 from harness.emulators.pybullet_quiet import p
@@ -139,12 +141,15 @@ class EmulatedPsm:
     ) -> None:
         self.world, self.arm, self._bus = world, arm, bus
         self._codec = PsmCodec(arm)
+        self._state_message = self._codec.state_message
+        self._decode = self._codec.decode
         self.faults = faults or PsmFaultKnobs()
         self.cable_stretch = cable_stretch or CableStretch()
         self.watchdog, self.boot_time = watchdog, boot_time
         self._heartbeat_ns = round(heartbeat_period * 1e9)
         self._cid, self._body = world.client, world.bodies[arm]
         self._joints = world.joint_indices[arm]
+        self._tool_tip = world.tool_tip_index[arm]
         self._gains = ([position_gain] * 7, [velocity_gain] * 7, list(EFFORT))
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
@@ -158,7 +163,7 @@ class EmulatedPsm:
         true = self.true_joint_positions().tolist()
         self._load: tuple[float, ...] = (0.0,) * 7
         self._measured: list[float] = self.cable_stretch.measured(true)
-        self._setpoint: list[float] = list(self._measured)
+        self._setpoint: Sequence[float] = list(self._measured)  # 7 encoder values, as the last SETPOINT said
         self._setpoint_time = 0.0
         self._hold: list[float] = true
         self._sent_target: list[float] | None = None
@@ -171,19 +176,18 @@ class EmulatedPsm:
 
     def tool_pose_world(self) -> np.ndarray:
         """True 4x4 pose of the tool-tip link in the world frame, from pybullet."""
-        pos, quat = p.getLinkState(self._body, self.world.tool_tip_index[self.arm],
-                                   computeForwardKinematics=True, physicsClientId=self._cid)[4:6]
-        T = np.eye(4)
-        T[:3, :3] = np.reshape(p.getMatrixFromQuaternion(quat), (3, 3))
-        T[:3, 3] = pos
-        return T
+        pos, quat = p.getLinkState(self._body, self._tool_tip, computeForwardKinematics=True,
+                                   physicsClientId=self._cid)[4:6]
+        r = p.getMatrixFromQuaternion(quat)  # row-major 3x3
+        return np.array(((r[0], r[1], r[2], pos[0]), (r[3], r[4], r[5], pos[1]), (r[6], r[7], r[8], pos[2]),
+                         (0.0, 0.0, 0.0, 1.0)))
 
     def reset_joints(self, q: np.ndarray, jaw: float) -> None:
         """Teleport the arm to `q` (6) and `jaw` at rest (scenario set-up, before enabling)."""
         values = [*np.asarray(q, dtype=float).tolist(), float(jaw)]
         if len(values) != 7:
             raise ValueError(f"PSM{self.arm} reset_joints needs 6 joint values, got {len(values) - 1}")
-        problem = limit_violation(values[:6], values[6])
+        problem = limit_violation(values, values[6])
         if problem is not None:
             raise ValueError(f"PSM{self.arm} reset_joints: {problem[1]}")
         for index, value in zip(self._joints, values):
@@ -208,27 +212,27 @@ class EmulatedPsm:
             self.state = "DISABLED"
         true, velocity, _, self._load = zip(*p.getJointStates(self._body, self._joints, physicsClientId=self._cid))
         self._measured = self.cable_stretch.measured(true, self._load)
-        self._read_bus(now)
+        drain(self._bus, self._decode, self._on_frame, now, self)
         if self.state == "ENABLED":
             self._supervise(now)
-        self._maybe_heartbeat(round(now * 1e9))  # first, so a BOOT heartbeat precedes renumbered STATEs
+        now_ns = round(now * 1e9)
+        if self._next_heartbeat_ns is None or now_ns >= self._next_heartbeat_ns:
+            self._heartbeat(now_ns)  # first, so a BOOT heartbeat precedes renumbered STATEs
         if not self.faults.drop_feedback:
             self._state_seq = (self._state_seq + 1) & 0xFFFF
-            self._send(self._codec.state(self._state_seq, self._measured, velocity))
+            self._send(self._state_message(self._state_seq, self._measured, velocity))
         self._command_motors()
 
-    def _read_bus(self, now: float) -> None:
-        drain(self._bus, self._codec.decode, self._on_frame, now, self)
-
     def _on_frame(self, msg: can.Message, frame: object, now: float) -> None:
-        if isinstance(frame, str):
+        cls = frame.__class__
+        if cls is SetpointFrame:  # the 1 kHz frame first
+            self._on_setpoint(frame, now)
+        elif cls is str:
             self.rejected[frame] += 1
             if msg.arbitration_id == self._codec.setpoint_id and frame in _BAD_SETPOINT_REASONS:
                 if self.state == "ENABLED":
                     self._fault("BAD_SETPOINT")
-        elif isinstance(frame, SetpointFrame):
-            self._on_setpoint(frame, now)
-        elif isinstance(frame, CommandFrame):
+        elif cls is CommandFrame:
             self._on_command(frame, now)
         else:  # STATE, HEARTBEAT or FAULT of this arm from another node
             self.rejected["unexpected_frame"] += 1
@@ -264,22 +268,19 @@ class EmulatedPsm:
             self.rejected["stale_sequence"] += 1
             return
         values = frame.position
-        problem = limit_violation(values[:6], values[6])
+        problem = limit_violation(values, values[6])
         if problem is not None:
             self._fault("JOINT_LIMIT", problem[0], values[problem[0]])
             return
-        self._setpoint, self._setpoint_seq, self._setpoint_time = list(values), frame.sequence, now
+        self._setpoint, self._setpoint_seq, self._setpoint_time = values, frame.sequence, now
 
     def _supervise(self, now: float) -> None:
-        measured = self._measured
         if now - self._setpoint_time > self.watchdog:
             self._fault("WATCHDOG", value=now - self._setpoint_time)
             return
-        for i in range(len(JOINT_NAMES)):  # the jaw may be blocked by what it grips: not supervised
-            error = abs(self._setpoint[i] - measured[i])
-            if error > TRACKING_TOLERANCE[i]:
-                self._fault("TRACKING_ERROR", i, error)
-                return
+        tracking = tracking_violation(self._setpoint, self._measured)  # the jaw may be blocked by what it grips
+        if tracking is not None:
+            self._fault("TRACKING_ERROR", *tracking)
 
     def _fault(self, code: str, joint: int | None = None, value: float | None = None) -> None:
         self._leave_enabled()
@@ -294,7 +295,7 @@ class EmulatedPsm:
         if self.state == "ENABLED":
             # The firmware servoes on its encoders: drive the true joints to where the
             # encoders read setpoint (+ the injected following offset).
-            goal = [s + o for s, o in zip(self._setpoint, self.faults.following_offset)]
+            goal = list(map(add, self._setpoint, self.faults.following_offset))
             target = self.cable_stretch.true_for(goal, self._load)
         else:
             target = self._hold
@@ -305,11 +306,10 @@ class EmulatedPsm:
                                     positionGains=kp, velocityGains=kd, forces=force, physicsClientId=self._cid)
         self._sent_target = target
 
-    def _maybe_heartbeat(self, now_ns: int) -> None:
+    def _heartbeat(self, now_ns: int) -> None:
+        """Due at `now_ns` (or the first since boot): the next is one period on."""
         if self._next_heartbeat_ns is None:
             self._next_heartbeat_ns = now_ns
-        if now_ns < self._next_heartbeat_ns:
-            return
         self._next_heartbeat_ns += self._heartbeat_ns
         if self._next_heartbeat_ns <= now_ns:  # fell behind (large period): do not burst
             self._next_heartbeat_ns = now_ns + self._heartbeat_ns
