@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from controller.kinematics import (
-    DH_TABLE, JOINT_LIMITS, SAFE_DISTANCE, TOOL_TIP_OFFSET, KinematicsError, forward, inverse,
+    DH_TABLE, JOINT_LIMITS, JOINT_NAMES, SAFE_DISTANCE, TOOL_TIP_OFFSET, KinematicsError, check_limits, forward,
+    inverse,
 )
 
 
@@ -78,3 +79,54 @@ def test_inverse_refuses_non_finite_poses():
     T[0, 3] = math.nan
     with pytest.raises(KinematicsError, match="finite"):
         inverse(T)
+
+
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan])
+def test_inverse_refuses_any_non_finite_element_and_malformed_poses(bad):
+    T = forward(np.array([0.0, 0.0, 0.15, 0.0, 0.0, 0.0]))
+    for i in range(4):
+        for j in range(4):
+            P = T.copy()
+            P[i, j] = bad
+            with pytest.raises(KinematicsError, match="finite 4x4"):
+                inverse(P)
+    for malformed in (np.eye(3), T[:3], T.ravel(), np.zeros((4, 4, 1))):
+        with pytest.raises(KinematicsError, match="finite 4x4"):
+            inverse(malformed)
+    assert issubclass(KinematicsError, ValueError)
+
+
+def test_the_compiled_solver_takes_what_numpy_would_convert():
+    q = np.array([0.2, -0.3, 0.12, 4.0, 0.5, -0.4])
+    T = forward(q)
+    np.testing.assert_array_equal(forward(q.tolist()), T)
+    np.testing.assert_array_equal(forward(np.append(q, 0.3)), T)  # a 7th value (the jaw) is ignored
+    np.testing.assert_array_equal(forward(np.repeat(q, 2)[::2]), T)  # a strided view
+    assert forward(q).shape == (4, 4) and forward(q).dtype == np.float64
+    solved = inverse(T, q_seed=q)
+    np.testing.assert_array_equal(inverse(T.tolist(), q.tolist()), solved)
+    np.testing.assert_array_equal(inverse(np.asfortranarray(T), q_seed=q), solved)
+    np.testing.assert_array_equal(inverse(T.astype(np.float32).astype(np.float64), q_seed=q),
+                                  inverse(T.astype(np.float32), q_seed=q))
+    assert solved.shape == (6,) and abs(solved[3] - 4.0) < 1e-9  # roll kept on the seed's turn
+    assert abs(inverse(T, q_seed=np.zeros(6))[3] - (4.0 - 2 * math.pi)) < 1e-9
+    with pytest.raises(ValueError, match="at least 6"):
+        forward(q[:5])
+    with pytest.raises(TypeError):
+        inverse(T, q, q)
+
+
+def test_check_limits_names_the_first_joint_outside_the_shared_limits():
+    inside = JOINT_LIMITS.mean(axis=1)
+    check_limits(inside)
+    for i, name in enumerate(JOINT_NAMES):
+        q = inside.copy()
+        q[i] = JOINT_LIMITS[i, 1] + 1e-6
+        lo, hi = JOINT_LIMITS[i].tolist()
+        with pytest.raises(KinematicsError) as error:
+            check_limits(q)
+        assert str(error.value) == f"{name} = {q[i]:.6g} outside its limits [{lo}, {hi}]"
+    q = inside.copy()
+    q[5] = math.nan
+    with pytest.raises(KinematicsError, match="outer_wrist_yaw = nan"):
+        check_limits(q)
