@@ -2,5 +2,8 @@
 from setuptools import Extension, setup
 CFLAGS = ["-O2", "-ffp-contract=off"]
 setup(ext_modules=[
-    Extension("controller._kinematics", ["controller/_kinematics.c"], extra_compile_args=CFLAGS),
+    Extension("controller._kinematics", ["controller/_kinematics.c"], depends=["controller/_doubles.h"],
+              extra_compile_args=CFLAGS),
+    Extension("controller._servo_math", ["controller/_servo_math.c"], depends=["controller/_doubles.h"],
+              extra_compile_args=CFLAGS),
 ])

@@ -10,10 +10,8 @@
  * agree on one copy). Compiled with -ffp-contract=off: no fused multiply-adds, so every
  * machine rounds the same way.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_doubles.h"
 #include <math.h>
-#include <string.h>
 
 #define PI 3.14159265358979323846
 #define N_JOINTS 6
@@ -39,8 +37,7 @@ static const double LIMIT_TOL = 1e-9;
 
 typedef struct {
     PyObject *error;       /* KinematicsError */
-    PyObject *np_empty;    /* numpy.empty */
-    PyObject *np_asarray;  /* numpy.asarray */
+    Numpy np;
     PyObject *shape_pose;  /* (4, 4) */
     PyObject *shape_q;     /* (6,) */
     PyObject *names;       /* JOINT_NAMES */
@@ -48,94 +45,6 @@ typedef struct {
 } State;
 
 static State *state_of(PyObject *module) { return (State *)PyModule_GetState(module); }
-
-/* -- reading and making float64 arrays ------------------------------------------------ */
-
-/* `n` doubles from a 1-D float64 buffer or a sequence of numbers (the first n of at least n). */
-static int read_vector(State *st, PyObject *obj, Py_ssize_t n, double *out, const char *what) {
-    Py_buffer view;
-    if (PyObject_CheckBuffer(obj) && PyObject_GetBuffer(obj, &view, PyBUF_RECORDS_RO) == 0) {
-        int ok = view.ndim == 1 && view.itemsize == 8 && view.format != NULL && strcmp(view.format, "d") == 0;
-        if (ok && view.shape[0] < n) {
-            PyBuffer_Release(&view);
-            PyErr_Format(PyExc_ValueError, "%s needs at least %zd values, got %zd", what, n, view.shape[0]);
-            return -1;
-        }
-        if (ok) {
-            const char *p = (const char *)view.buf;
-            for (Py_ssize_t i = 0; i < n; i++) memcpy(&out[i], p + i * view.strides[0], sizeof(double));
-        }
-        PyBuffer_Release(&view);
-        if (ok) return 0;
-    }
-    PyErr_Clear();
-    PyObject *seq = PySequence_Fast(obj, "joint values must be a sequence of numbers");
-    if (seq == NULL) return -1;
-    if (PySequence_Fast_GET_SIZE(seq) < n) {
-        PyErr_Format(PyExc_ValueError, "%s needs at least %zd values, got %zd", what, n,
-                     PySequence_Fast_GET_SIZE(seq));
-        Py_DECREF(seq);
-        return -1;
-    }
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(items[i]);
-        if (out[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(seq);
-            return -1;
-        }
-    }
-    Py_DECREF(seq);
-    (void)st;
-    return 0;
-}
-
-/* The 16 elements (row-major) of a 4x4 matrix, converted as numpy.asarray(pose, float) would;
- * 1 if `pose` is not 4x4 (the caller says so), -1 on another error. */
-static int read_pose(State *st, PyObject *pose, double T[4][4]) {
-    PyObject *array = NULL;
-    Py_buffer view;
-    for (int attempt = 0; attempt < 2; attempt++) {
-        PyObject *obj = attempt == 0 ? pose : array;
-        if (PyObject_CheckBuffer(obj) && PyObject_GetBuffer(obj, &view, PyBUF_RECORDS_RO) == 0) {
-            int is_double = view.itemsize == 8 && view.format != NULL && strcmp(view.format, "d") == 0;
-            if (is_double || attempt == 1) {
-                int shaped = is_double && view.ndim == 2 && view.shape[0] == 4 && view.shape[1] == 4;
-                if (shaped) {
-                    const char *base = (const char *)view.buf;
-                    for (int i = 0; i < 4; i++)
-                        for (int j = 0; j < 4; j++)
-                            memcpy(&T[i][j], base + i * view.strides[0] + j * view.strides[1], sizeof(double));
-                }
-                PyBuffer_Release(&view);
-                Py_XDECREF(array);
-                return shaped ? 0 : 1;
-            }
-            PyBuffer_Release(&view);
-        }
-        PyErr_Clear();
-        if (attempt == 0) {
-            array = PyObject_CallFunctionObjArgs(st->np_asarray, pose, (PyObject *)&PyFloat_Type, NULL);
-            if (array == NULL) return -1;
-        }
-    }
-    Py_XDECREF(array);
-    return 1;
-}
-
-/* A new float64 numpy array of `shape` holding `values` (C order). */
-static PyObject *new_array(State *st, PyObject *shape, const double *values, Py_ssize_t n) {
-    PyObject *array = PyObject_CallOneArg(st->np_empty, shape);
-    if (array == NULL) return NULL;
-    Py_buffer view;
-    if (PyObject_GetBuffer(array, &view, PyBUF_CONTIG) < 0) {
-        Py_DECREF(array);
-        return NULL;
-    }
-    memcpy(view.buf, values, (size_t)n * sizeof(double));
-    PyBuffer_Release(&view);
-    return array;
-}
 
 /* -- the chain ----------------------------------------------------------------------- */
 
@@ -266,9 +175,9 @@ static int inverse_joints(State *st, double T[4][4], double seed4, double q[N_JO
 static PyObject *forward(PyObject *module, PyObject *q_obj) {
     State *st = state_of(module);
     double q[N_JOINTS], T[4][4];
-    if (read_vector(st, q_obj, N_JOINTS, q, "forward") < 0) return NULL;
+    if (read_vector(&st->np, q_obj, N_JOINTS, q, "forward") < 0) return NULL;
     forward_pose(q, T);
-    return new_array(st, st->shape_pose, &T[0][0], 16);
+    return new_array(&st->np, st->shape_pose, &T[0][0], 16);
 }
 
 static PyObject *inverse(PyObject *module, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
@@ -288,24 +197,24 @@ static PyObject *inverse(PyObject *module, PyObject *const *args, Py_ssize_t nar
         seed = args[nargs + i];
     }
     double T[4][4], q[N_JOINTS], seed4 = 0.0;
-    int shaped = read_pose(st, pose, T);
+    int shaped = read_doubles(&st->np, pose, 4, 4, &T[0][0]);
     if (shaped < 0) return NULL;
     int finite = shaped == 0;
     for (int i = 0; finite && i < 16; i++) finite = isfinite((&T[0][0])[i]);
     if (!finite) return fail(st, PyUnicode_FromString("pose must be a finite 4x4 matrix"));
     if (seed != Py_None) {
         double seed_q[4];
-        if (read_vector(st, seed, 4, seed_q, "q_seed") < 0) return NULL;
+        if (read_vector(&st->np, seed, 4, seed_q, "q_seed") < 0) return NULL;
         seed4 = seed_q[3];
     }
     if (inverse_joints(st, T, seed4, q) < 0) return NULL;
-    return new_array(st, st->shape_q, q, N_JOINTS);
+    return new_array(&st->np, st->shape_q, q, N_JOINTS);
 }
 
 static PyObject *check_limits(PyObject *module, PyObject *q_obj) {
     State *st = state_of(module);
     double q[N_JOINTS];
-    if (read_vector(st, q_obj, N_JOINTS, q, "check_limits") < 0 || limits_error(st, q) < 0) return NULL;
+    if (read_vector(&st->np, q_obj, N_JOINTS, q, "check_limits") < 0 || limits_error(st, q) < 0) return NULL;
     Py_RETURN_NONE;
 }
 
@@ -363,12 +272,7 @@ static int read_limits(State *st) {
 
 static int exec_module(PyObject *module) {
     State *st = state_of(module);
-    PyObject *numpy = PyImport_ImportModule("numpy");
-    if (numpy == NULL) return -1;
-    st->np_empty = PyObject_GetAttrString(numpy, "empty");
-    st->np_asarray = PyObject_GetAttrString(numpy, "asarray");
-    Py_DECREF(numpy);
-    if (st->np_empty == NULL || st->np_asarray == NULL) return -1;
+    if (numpy_load(&st->np) < 0) return -1;
     if ((st->shape_pose = Py_BuildValue("(ii)", 4, 4)) == NULL || (st->shape_q = Py_BuildValue("(i)", N_JOINTS)) == NULL)
         return -1;
     if (read_limits(st) < 0) return -1;
@@ -388,8 +292,7 @@ static int exec_module(PyObject *module) {
 static int traverse(PyObject *module, visitproc visit, void *arg) {
     State *st = state_of(module);
     Py_VISIT(st->error);
-    Py_VISIT(st->np_empty);
-    Py_VISIT(st->np_asarray);
+    numpy_visit(&st->np, visit, arg);
     Py_VISIT(st->names);
     Py_VISIT(st->shape_pose);
     Py_VISIT(st->shape_q);
@@ -399,8 +302,7 @@ static int traverse(PyObject *module, visitproc visit, void *arg) {
 static int clear(PyObject *module) {
     State *st = state_of(module);
     Py_CLEAR(st->error);
-    Py_CLEAR(st->np_empty);
-    Py_CLEAR(st->np_asarray);
+    numpy_clear(&st->np);
     Py_CLEAR(st->shape_pose);
     Py_CLEAR(st->shape_q);
     Py_CLEAR(st->names);

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 
+from controller._servo_math import clip_steps
+
 #: rad/s (m/s for insertion) per joint: yaw, pitch, insertion, roll, wrist pitch, wrist yaw
 JOINT_VELOCITY_LIMITS: tuple[float, ...] = (math.pi, math.pi, 0.2, 6 * math.pi, 6 * math.pi, 6 * math.pi)
 #: rad/s of the jaw
@@ -42,17 +44,4 @@ class RateLimiter:
         """(command, joint of the largest clipped excess or None): `wanted` (6 joints + jaw)
         moved at most its bound from `previous`. The jaw is clipped too but not reported:
         after engagement it catches up with the gripper, as on the dVRK. Plain floats."""
-        dt = self.bound(period)
-        out = wanted
-        worst, worst_excess = None, 0.0
-        for i, (p, w, v) in enumerate(zip(previous, wanted, self.limits)):
-            step = v * dt
-            delta = w - p
-            if not -step <= delta <= step:  # also a NaN, which holds the joint
-                if out is wanted:
-                    out = list(wanted)
-                out[i] = p + step if delta > 0 else p - step if delta < 0 else p
-                excess = abs(delta) / step if step > 0 and not math.isnan(delta) else math.inf
-                if i < 6 and excess > worst_excess:  # the jaw catches up silently
-                    worst, worst_excess = i, excess
-        return out, worst
+        return clip_steps(previous, wanted, self.limits, self.bound(period))

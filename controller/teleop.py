@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller._servo_math import teleop_target
 from controller.kinematics import JAW_LIMITS
 
 #: sigma.7 base axes (x towards the operator, y right, z up) in the camera's optical
@@ -56,11 +57,8 @@ class TeleopMapping:
         """The tool pose (4x4, PSM base frame) the master's current pose asks for."""
         if self._offset is None:
             raise RuntimeError("teleoperation is not engaged")
-        T = np.empty((4, 4))
-        T[3] = (0.0, 0.0, 0.0, 1.0)
-        T[:3, 3] = self._offset + self._gain @ master_position
-        T[:3, :3] = self.R_psm_master @ master_rotation @ self._rotation_tail
-        return T
+        return teleop_target(self._offset, self._gain, self.R_psm_master, self._rotation_tail, master_position,
+                             master_rotation)
 
     def velocity(self, master_velocity: np.ndarray) -> np.ndarray:
         """The tool velocity (PSM base frame) a master velocity asks for."""

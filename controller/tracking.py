@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from controller._servo_math import first_excess
 from firmware_io.psm_limits import JOINT_NAMES, TRACKING_TOLERANCE
 
 _TOLERANCE = tuple(TRACKING_TOLERANCE.tolist())
@@ -33,17 +34,15 @@ class TrackingMonitor:
 
     def check(self, now: float, setpoint: list[float], measured: list[float]) -> str | None:
         """None while tracking is fine (or the excess is younger than `persistence`)."""
-        for i, (s, m, tol) in enumerate(zip(setpoint, measured, self.tolerance)):
-            error = abs(s - m)
-            if not error <= tol:  # also a NaN
-                break
-        else:
+        excess = first_excess(setpoint, measured, self.tolerance)
+        if excess is None:
             self._since = None
             return None
         if self._since is None:
             self._since = now
         if now - self._since < self.persistence:
             return None
-        unit = "m" if i == 2 else "rad"
+        i, error = excess
+        unit, tol = "m" if i == 2 else "rad", self.tolerance[i]
         return (f"{JOINT_NAMES[i]} tracking error {error:.3f} {unit} beyond {tol:g} {unit} "
                 f"for {(now - self._since) * 1e3:.0f} ms")

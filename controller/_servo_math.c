@@ -1,0 +1,166 @@
+/* The arithmetic of one servo step (controller._servo_math): the teleoperation target,
+ * the joint step bound and the tracking check.
+ *
+ * Each is the only implementation of its formula; the Python classes that own the state
+ * and the decisions (controller.teleop.TeleopMapping, controller.rate_limit.RateLimiter,
+ * controller.tracking.TrackingMonitor) call them once a tick per arm, where the same
+ * loops over a few floats in Python cost microseconds. Compiled with -ffp-contract=off.
+ */
+#include "_doubles.h"
+#include <math.h>
+
+typedef struct {
+    Numpy np;
+    PyObject *shape_pose; /* (4, 4) */
+} State;
+
+static State *state_of(PyObject *module) { return (State *)PyModule_GetState(module); }
+
+/* Up to `cap` floats of a sequence into out; their number, or -1 on an error. */
+static Py_ssize_t read_floats(PyObject *obj, double *out, Py_ssize_t cap) {
+    PyObject *seq = PySequence_Fast(obj, "expected a sequence of numbers");
+    if (seq == NULL) return -1;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    if (n > cap) n = cap;
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(items[i]);
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(seq);
+            return -1;
+        }
+    }
+    Py_DECREF(seq);
+    return n;
+}
+
+static int check_nargs(Py_ssize_t nargs, Py_ssize_t wanted, const char *signature) {
+    if (nargs == wanted) return 0;
+    PyErr_Format(PyExc_TypeError, "%s takes %zd arguments, got %zd", signature, wanted, nargs);
+    return -1;
+}
+
+/* teleop_target(offset, gain, A, tail, p_m, R_m): [[A R_m tail, offset + gain p_m], [0 0 0 1]] */
+static PyObject *teleop_target(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    State *st = state_of(module);
+    double offset[3], gain[3][3], A[3][3], tail[3][3], p[3], R[3][3], AR[3][3], T[4][4];
+    if (check_nargs(nargs, 6, "teleop_target(offset, gain, A, tail, position, rotation)") < 0) return NULL;
+    double *vectors[2] = {offset, p};
+    double *matrices[4] = {&gain[0][0], &A[0][0], &tail[0][0], &R[0][0]};
+    PyObject *vector_args[2] = {args[0], args[4]}, *matrix_args[4] = {args[1], args[2], args[3], args[5]};
+    for (int k = 0; k < 2; k++)
+        if (read_vector(&st->np, vector_args[k], 3, vectors[k], "teleop_target") < 0) return NULL;
+    for (int k = 0; k < 4; k++) {
+        int shaped = read_doubles(&st->np, matrix_args[k], 3, 3, matrices[k]);
+        if (shaped == 1) PyErr_SetString(PyExc_ValueError, "teleop_target needs 3x3 matrices");
+        if (shaped != 0) return NULL;
+    }
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) AR[i][j] = A[i][0] * R[0][j] + A[i][1] * R[1][j] + A[i][2] * R[2][j];
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) T[i][j] = AR[i][0] * tail[0][j] + AR[i][1] * tail[1][j] + AR[i][2] * tail[2][j];
+        T[i][3] = offset[i] + (gain[i][0] * p[0] + gain[i][1] * p[1] + gain[i][2] * p[2]);
+    }
+    T[3][0] = T[3][1] = T[3][2] = 0.0;
+    T[3][3] = 1.0;
+    return new_array(&st->np, st->shape_pose, &T[0][0], 16);
+}
+
+#define MAX_VALUES 16
+
+/* clip_steps(previous, wanted, limits, dt) -> (command, joint | None); see RateLimiter.limit. */
+static PyObject *clip_steps(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    double previous[MAX_VALUES], wanted[MAX_VALUES], limits[MAX_VALUES];
+    if (check_nargs(nargs, 4, "clip_steps(previous, wanted, limits, dt)") < 0) return NULL;
+    Py_ssize_t n_prev = read_floats(args[0], previous, MAX_VALUES), n_want = read_floats(args[1], wanted, MAX_VALUES);
+    Py_ssize_t n_lim = read_floats(args[2], limits, MAX_VALUES);
+    double dt = PyFloat_AsDouble(args[3]);
+    if (n_prev < 0 || n_want < 0 || n_lim < 0 || (dt == -1.0 && PyErr_Occurred())) return NULL;
+    Py_ssize_t n = n_prev < n_want ? n_prev : n_want;
+    if (n_lim < n) n = n_lim;
+    PyObject *out = args[1];
+    Py_INCREF(out);
+    Py_ssize_t worst = -1;
+    double worst_excess = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double p = previous[i], step = limits[i] * dt, delta = wanted[i] - p;
+        if (-step <= delta && delta <= step) continue; /* a NaN is clipped: it holds the joint */
+        if (out == args[1]) {
+            Py_DECREF(out);
+            if ((out = PySequence_List(args[1])) == NULL) return NULL;
+        }
+        PyObject *value = PyFloat_FromDouble(delta > 0 ? p + step : delta < 0 ? p - step : p);
+        if (value == NULL || PyList_SetItem(out, i, value) < 0) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        double excess = step > 0 && !isnan(delta) ? fabs(delta) / step : INFINITY;
+        if (i < 6 && excess > worst_excess) worst = i, worst_excess = excess; /* the jaw catches up silently */
+    }
+    if (worst < 0) return Py_BuildValue("(NO)", out, Py_None);
+    return Py_BuildValue("(Nn)", out, worst);
+}
+
+/* first_excess(setpoint, measured, tolerance) -> (joint, |error|) of the first joint not within
+ * its tolerance (a NaN is not), or None. */
+static PyObject *first_excess(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    double setpoint[MAX_VALUES], measured[MAX_VALUES], tolerance[MAX_VALUES];
+    if (check_nargs(nargs, 3, "first_excess(setpoint, measured, tolerance)") < 0) return NULL;
+    Py_ssize_t n_set = read_floats(args[0], setpoint, MAX_VALUES), n_meas = read_floats(args[1], measured, MAX_VALUES);
+    Py_ssize_t n_tol = read_floats(args[2], tolerance, MAX_VALUES);
+    if (n_set < 0 || n_meas < 0 || n_tol < 0) return NULL;
+    Py_ssize_t n = n_set < n_meas ? n_set : n_meas;
+    if (n_tol < n) n = n_tol;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double error = fabs(setpoint[i] - measured[i]);
+        if (!(error <= tolerance[i])) return Py_BuildValue("(nd)", i, error);
+    }
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"teleop_target", (PyCFunction)(void (*)(void))teleop_target, METH_FASTCALL,
+     "teleop_target(offset, gain, A, tail, position, rotation) -> 4x4 float64 array:\n"
+     "[[A rotation tail, offset + gain position], [0, 0, 0, 1]] (see TeleopMapping.engage)."},
+    {"clip_steps", (PyCFunction)(void (*)(void))clip_steps, METH_FASTCALL,
+     "clip_steps(previous, wanted, limits, dt) -> (command, joint or None): each value of `wanted` moved\n"
+     "at most limits[i] * dt from `previous` (a NaN holds the previous value); `wanted` itself when\n"
+     "nothing is clipped. `joint`: the one of the first six with the largest clipped excess."},
+    {"first_excess", (PyCFunction)(void (*)(void))first_excess, METH_FASTCALL,
+     "first_excess(setpoint, measured, tolerance) -> (joint, error) or None: the first joint whose\n"
+     "|setpoint - measured| is not within its tolerance (NaN included)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static int exec_module(PyObject *module) {
+    State *st = state_of(module);
+    if (numpy_load(&st->np) < 0) return -1;
+    return (st->shape_pose = Py_BuildValue("(ii)", 4, 4)) != NULL ? 0 : -1;
+}
+
+static int traverse(PyObject *module, visitproc visit, void *arg) {
+    State *st = state_of(module);
+    Py_VISIT(st->shape_pose);
+    return numpy_visit(&st->np, visit, arg);
+}
+
+static int clear(PyObject *module) {
+    State *st = state_of(module);
+    Py_CLEAR(st->shape_pose);
+    numpy_clear(&st->np);
+    return 0;
+}
+
+static void free_module(void *module) { clear((PyObject *)module); }
+
+static PyModuleDef_Slot slots[] = {{Py_mod_exec, exec_module}, {0, NULL}};
+
+static struct PyModuleDef module_def = {
+    PyModuleDef_HEAD_INIT, "controller._servo_math",
+    "The arithmetic of one servo step: teleoperation target, joint step bound, tracking check.", sizeof(State),
+    methods, slots, traverse, clear, free_module,
+};
+
+PyMODINIT_FUNC PyInit__servo_math(void) { return PyModuleDef_Init(&module_def); }
