@@ -23,7 +23,7 @@ from firmware_io.sigma7 import HapticDevice
 from firmware_io.sigma7_frames import ORTHONORMAL_TOL, rotation_error
 
 
-@dataclass
+@dataclass(slots=True)
 class ArmCommand:
     """The last joint setpoint sent to one arm; `values` is the same as 7 plain floats."""
 

@@ -236,7 +236,7 @@ class Controller:
         """Check a new master sample once, and time it against the link budget."""
         link.sample = state_m
         link.sample_ok = ok = state_m is not None and sample_ok(state_m)
-        buttons = state_m.buttons.value if ok else 0  # a plain int: enum flag arithmetic costs microseconds
+        buttons = int(state_m.buttons) if ok else 0  # a plain int: enum flag arithmetic costs microseconds
         link.present, link.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
         if state_m is None:
             return
@@ -276,7 +276,8 @@ class Controller:
         if link.command is None:
             return
         assist = self.assistance.get(link.arm)
-        autonomy = link.budget.ok and (self.camera is None or self.camera.watch.ok)
+        camera = self._camera
+        autonomy = link.budget.ok and (camera is None or camera.watch.ok)
         if state is not _S.ENABLED or not usable:
             if link.mapping.engaged:
                 link.mapping.disengage()
