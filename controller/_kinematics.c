@@ -3,7 +3,7 @@
  * The only implementation of the PSM's kinematics: controller.kinematics re-exports it
  * and documents the chain. The controller solves the inverse for every servo and the
  * forward for every hold, for both arms at 1 kHz, where Python's float arithmetic on a
- * few dozen numbers cost about 10 us a call.
+ * few dozen numbers cost 10-20 us a call (about 1 us here).
  *
  * The DH table and the tool-tip offset live here; the joint limits and names are read
  * from firmware_io.psm_limits at import (the client, the firmware and this solver must
