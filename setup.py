@@ -3,4 +3,8 @@ from setuptools import Extension, setup
 CFLAGS = ["-O2", "-ffp-contract=off"]
 setup(ext_modules=[
     Extension("firmware_io._psm_wire", ["firmware_io/_psm_wire.c"], extra_compile_args=CFLAGS),
+    Extension("controller._kinematics", ["controller/_kinematics.c"], depends=["controller/_doubles.h"],
+              extra_compile_args=CFLAGS),
+    Extension("controller._servo_math", ["controller/_servo_math.c"], depends=["controller/_doubles.h"],
+              extra_compile_args=CFLAGS),
 ])
