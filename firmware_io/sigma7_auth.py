@@ -14,7 +14,6 @@ import hmac
 import os
 import secrets
 import stat
-import zlib
 from dataclasses import dataclass
 
 from firmware_io.sigma7_frames import (
@@ -25,6 +24,7 @@ from firmware_io.sigma7_frames import (
     NONCE_SIZE,
     VERSION,
     FrameType,
+    crc32,
     encode_frame,
 )
 
@@ -93,7 +93,7 @@ def encode_hello(nonce: bytes) -> bytes:
 
 def decode_hello(frame: bytes) -> bytes | None:
     """The nonce of a HELLO frame of exactly HELLO_SIZE bytes, or None if it is anything else."""
-    if len(frame) != HELLO_SIZE or zlib.crc32(frame[:-CRC.size]) != CRC.unpack(frame[-CRC.size:])[0]:
+    if len(frame) != HELLO_SIZE or crc32(frame[:-CRC.size]) != CRC.unpack(frame[-CRC.size:])[0]:
         return None
     magic, version, ftype, length, _, _ = HEADER.unpack_from(frame)
     if (magic, version, ftype, length) != (MAGIC, VERSION, FrameType.HELLO, NONCE_SIZE):

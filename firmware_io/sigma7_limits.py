@@ -18,10 +18,15 @@ mechanism can do yet finite, so that nonsense is refused, not a hand that strays
 - linear velocity 10 m/s, angular and gripper velocity 50 rad/s: a hand's peaks are a few
   m/s and a few tens of rad/s;
 - gripper angle: within a half turn either way, the most any hinge reading can be.
+
+The numbers are here and only here; the checks are C (`firmware_io._sigma7_wire`, issue 18),
+which this module hands the numbers at import and whose checks it re-exports.
 """
 from __future__ import annotations
 
 import math
+
+from firmware_io import _sigma7_wire
 
 MAX_FORCE = 20.0  # N, |force| (data sheet: translation, continuous)
 MAX_TORQUE = 0.4  # N m, |torque| (data sheet: rotation 400 mN m)
@@ -37,44 +42,16 @@ GRIPPER_ANGLE_LIMIT = math.pi  # rad, |gripper angle|
 FORCE_REASONS = ("force_out_of_range", "torque_out_of_range", "gripper_force_out_of_range")
 STATE_REASONS = ("position_out_of_range", "velocity_out_of_range", "gripper_angle_out_of_range")
 
+_sigma7_wire.set_limits(
+    max_force=MAX_FORCE, max_torque=MAX_TORQUE, max_gripper_force=MAX_GRIPPER_FORCE,
+    position_limit=POSITION_LIMIT, max_linear_velocity=MAX_LINEAR_VELOCITY,
+    max_angular_velocity=MAX_ANGULAR_VELOCITY, max_gripper_velocity=MAX_GRIPPER_VELOCITY,
+    gripper_angle_limit=GRIPPER_ANGLE_LIMIT,
+)
 
-def force_violation(values: tuple[float, ...] | list[float]) -> tuple[str, str] | None:
-    """(reason, sentence) for a FORCE payload (fx fy fz tx ty tz fg) outside the device's range, else None.
-
-    The values must be finite (the caller checks that first, under its own reason).
-    """
-    force, torque = math.hypot(*values[0:3]), math.hypot(*values[3:6])
-    if force > MAX_FORCE:
-        return "force_out_of_range", f"|force| = {force:.6g} N exceeds the sigma.7's {MAX_FORCE} N"
-    if torque > MAX_TORQUE:
-        return "torque_out_of_range", f"|torque| = {torque:.6g} N m exceeds the sigma.7's {MAX_TORQUE} N m"
-    if abs(values[6]) > MAX_GRIPPER_FORCE:
-        return ("gripper_force_out_of_range",
-                f"gripper force {values[6]:.6g} N exceeds the sigma.7's +-{MAX_GRIPPER_FORCE} N")
-    return None
-
-
-def beyond_stops(position) -> bool:
-    """Whether a handle position (3 numbers, m) leaves the mechanism's range (+-POSITION_LIMIT per axis)."""
-    return max(abs(position[0]), abs(position[1]), abs(position[2])) > POSITION_LIMIT
-
-
-def state_violation(values: tuple[float, ...] | list[float]) -> tuple[str, str] | None:
-    """(reason, sentence) for STATE values (position 3, rotation 9, velocity 3, angular velocity 3,
-    gripper angle, gripper velocity) outside what a sigma.7 can report, else None.
-
-    The values must be finite (the caller checks that first, under its own reason).
-    """
-    if beyond_stops(values):
-        return "position_out_of_range", f"position {list(values[0:3])} m leaves +-{POSITION_LIMIT} m"
-    speed, spin = math.hypot(*values[12:15]), math.hypot(*values[15:18])
-    if speed > MAX_LINEAR_VELOCITY:
-        return "velocity_out_of_range", f"|linear velocity| = {speed:.6g} m/s exceeds {MAX_LINEAR_VELOCITY} m/s"
-    if spin > MAX_ANGULAR_VELOCITY:
-        return "velocity_out_of_range", f"|angular velocity| = {spin:.6g} rad/s exceeds {MAX_ANGULAR_VELOCITY} rad/s"
-    if abs(values[19]) > MAX_GRIPPER_VELOCITY:
-        return ("velocity_out_of_range",
-                f"gripper velocity {values[19]:.6g} rad/s exceeds +-{MAX_GRIPPER_VELOCITY} rad/s")
-    if abs(values[18]) > GRIPPER_ANGLE_LIMIT:
-        return "gripper_angle_out_of_range", f"gripper angle {values[18]:.6g} rad leaves +-pi rad"
-    return None
+#: (reason, sentence) for a FORCE payload (fx fy fz tx ty tz fg) beyond the device, else None
+force_violation = _sigma7_wire.force_violation
+#: (reason, sentence) for the 20 STATE values beyond what a sigma.7 can report, else None
+state_violation = _sigma7_wire.state_violation
+#: whether a handle position (3 numbers, m) leaves +-POSITION_LIMIT on some axis
+beyond_stops = _sigma7_wire.beyond_stops
