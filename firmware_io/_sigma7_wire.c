@@ -46,7 +46,7 @@ static PyObject *slices[6], *shape33, *shape3, *int18, *int6;
 /* interned names */
 static PyObject *s_position, *s_rotation, *s_linear_velocity, *s_angular_velocity, *s_gripper_angle,
     *s_gripper_velocity, *s_buttons, *s_sequence, *s_timestamp, *s_force, *s_torque, *s_gripper_force,
-    *s_reshape, *s_flags, *s_writeable, *s_shape, *s_hash_x;
+    *s_reshape, *s_shape, *s_hash_x;
 
 /* reject reasons, the strings firmware_io.sigma7_frames.REJECT_REASONS lists */
 enum {
@@ -569,26 +569,50 @@ static PyObject *py_encode_force(PyObject *mod, PyObject *args, PyObject *kwds) 
 
 /* ---- the message types' constructors ------------------------------------------------ */
 
-/* float64 copy of value, shape-checked and read-only; NULL with ValueError on a bad shape. */
-static PyObject *frozen_array(PyObject *value, PyObject *shape, const char *name) {
+/* The n = prod(dims) values of a float64 field into dst (C order), converted by np.array as
+ * Python would and shape-checked (ValueError naming the field). 0 on success. */
+static int copy_field(PyObject *value, PyObject *shape, int ndim, const Py_ssize_t *dims, const char *name,
+                      unsigned char *dst) {
+    Py_ssize_t n = 1;
+    for (int k = 0; k < ndim; k++)
+        n *= dims[k];
+    Py_buffer view;
+    if (PyObject_CheckBuffer(value) && PyObject_GetBuffer(value, &view, PyBUF_RECORDS_RO) == 0) {
+        int fits = view.ndim == ndim && view.itemsize == 8 && view.format != NULL
+                   && (strcmp(view.format, "d") == 0 || strcmp(view.format, "=d") == 0);
+        for (int k = 0; fits && k < ndim; k++)
+            fits = view.shape[k] == dims[k];
+        double tmp[9];
+        if (fits && PyBuffer_ToContiguous(tmp, &view, n * 8, 'C') == 0) {
+            PyBuffer_Release(&view);
+            for (Py_ssize_t i = 0; i < n; i++)
+                store_f64(dst + 8 * i, tmp[i]);
+            return 0;
+        }
+        PyBuffer_Release(&view);
+        PyErr_Clear();
+    } else {
+        PyErr_Clear();
+    }
+    /* anything else (lists, other dtypes, wrong shapes): numpy converts, or says why not */
     PyObject *args[2] = {value, f8_dtype};
     PyObject *array = PyObject_Vectorcall(np_array, args, 2, NULL);
     if (array == NULL)
-        return NULL;
+        return -1;
     PyObject *got = PyObject_GetAttr(array, s_shape);
     int same = got ? PyObject_RichCompareBool(got, shape, Py_EQ) : -1;
     if (same == 0)
         PyErr_Format(PyExc_ValueError, "%s must have shape %R, got %R", name, shape, got);
     Py_XDECREF(got);
-    PyObject *flags = same == 1 ? PyObject_GetAttr(array, s_flags) : NULL;
-    int rc = flags ? PyObject_SetAttr(flags, s_writeable, Py_False) : -1;
-    Py_XDECREF(flags);
-    if (rc < 0) {
-        Py_DECREF(array);
-        return NULL;
-    }
-    return array;
+    int rc = same == 1 ? copy_field(array, shape, ndim, dims, name, dst) : -1;
+    Py_DECREF(array);
+    return rc;
 }
+
+/* Read-only float64 arrays over one private bytes object of little-endian doubles, as the
+ * fields of a message: position, rotation (3x3), linear and angular velocity for a STATE,
+ * force and torque for a FORCE. 0 on success. */
+static int put_arrays(PyObject *dict, int kind, PyObject *raw);
 
 /* Store name -> value (stolen) in obj's __dict__; -1 on error (value released). */
 static int put(PyObject *dict, PyObject *name, PyObject *value) {
@@ -630,11 +654,20 @@ static PyObject *py_init_state(PyObject *mod, PyObject *const *a, Py_ssize_t n) 
     if (dict == NULL)
         return NULL;
     static const char *names[] = {"position", "rotation", "linear_velocity", "angular_velocity"};
-    PyObject *keys[] = {s_position, s_rotation, s_linear_velocity, s_angular_velocity};
+    static const Py_ssize_t d3[] = {3}, d33[] = {3, 3};
+    static const int offsets[] = {0, 3, 12, 15};
+    unsigned char block[8 * 18];
     PyObject *mask = NULL;
     for (int k = 0; k < 4; k++)
-        if (put(dict, keys[k], frozen_array(a[1 + k], k == 1 ? shape33 : shape3, names[k])) < 0)
+        if (copy_field(a[1 + k], k == 1 ? shape33 : shape3, k == 1 ? 2 : 1, k == 1 ? d33 : d3, names[k],
+                       block + 8 * offsets[k]) < 0)
             goto fail;
+    PyObject *raw = PyBytes_FromStringAndSize((const char *)block, sizeof block);
+    if (raw == NULL || put_arrays(dict, TYPE_STATE, raw) < 0) {
+        Py_XDECREF(raw);
+        goto fail;
+    }
+    Py_DECREF(raw);
     if (put(dict, s_gripper_angle, PyNumber_Float(a[5])) < 0
         || put(dict, s_gripper_velocity, PyNumber_Float(a[6])) < 0)
         goto fail;
@@ -675,11 +708,16 @@ static PyObject *py_init_force(PyObject *mod, PyObject *const *a, Py_ssize_t n) 
     PyObject *dict = instance_dict(a[0]);
     if (dict == NULL)
         return NULL;
-    int rc = put(dict, s_force, frozen_array(a[1], shape3, "force")) < 0
-             || put(dict, s_torque, frozen_array(a[2], shape3, "torque")) < 0
+    static const Py_ssize_t d3[] = {3};
+    unsigned char block[8 * 6];
+    int rc = copy_field(a[1], shape3, 1, d3, "force", block) < 0
+             || copy_field(a[2], shape3, 1, d3, "torque", block + 24) < 0;
+    PyObject *raw = rc ? NULL : PyBytes_FromStringAndSize((const char *)block, sizeof block);
+    rc = rc || raw == NULL || put_arrays(dict, TYPE_FORCE, raw) < 0
              || put(dict, s_gripper_force, PyNumber_Float(a[3])) < 0
              || put(dict, s_sequence, Py_NewRef(a[4])) < 0
              || put(dict, s_timestamp, PyNumber_Float(a[5])) < 0;
+    Py_XDECREF(raw);
     Py_DECREF(dict);
     if (rc)
         return NULL;
@@ -774,40 +812,45 @@ static PyObject *view(PyObject *array, int k) {
     return PyObject_GetItem(array, slices[k]);
 }
 
-/* The message of a frame that passed every check. */
-static PyObject *build(Decoder *self, const unsigned char *payload, uint32_t seq, double ts, const double *v,
-                       uint32_t buttons) {
-    PyObject *cls = self->kind == TYPE_STATE ? state_cls : force_cls;
-    PyObject *raw = PyBytes_FromStringAndSize((const char *)payload, self->payload_size);
-    if (raw == NULL)
-        return NULL;
-    PyObject *args[3] = {raw, f8_dtype, self->kind == TYPE_STATE ? int18 : int6};
+static int put_arrays(PyObject *dict, int kind, PyObject *raw) {
+    PyObject *args[3] = {raw, f8_dtype, kind == TYPE_STATE ? int18 : int6};
     PyObject *array = PyObject_Vectorcall(np_frombuffer, args, 3, NULL); /* read-only: views bytes */
-    Py_DECREF(raw);
     if (array == NULL)
-        return NULL;
-    PyObject *empty = PyTuple_New(0);
-    PyObject *msg = empty ? PyBaseObject_Type.tp_new((PyTypeObject *)cls, empty, NULL) : NULL;
-    Py_XDECREF(empty);
-    PyObject *dict = msg ? instance_dict(msg) : NULL;
-    int rc = dict == NULL;
-    if (!rc && self->kind == TYPE_STATE) {
+        return -1;
+    int rc;
+    if (kind == TYPE_STATE) {
         PyObject *flat = view(array, 1);
         PyObject *rotation = flat ? PyObject_CallMethodOneArg(flat, s_reshape, shape33) : NULL;
         Py_XDECREF(flat);
         rc = put(dict, s_position, view(array, 0)) < 0 || put(dict, s_rotation, rotation) < 0
              || put(dict, s_linear_velocity, view(array, 2)) < 0
-             || put(dict, s_angular_velocity, view(array, 3)) < 0
-             || put(dict, s_gripper_angle, PyFloat_FromDouble(v[18])) < 0
+             || put(dict, s_angular_velocity, view(array, 3)) < 0;
+    } else {
+        rc = put(dict, s_force, view(array, 4)) < 0 || put(dict, s_torque, view(array, 5)) < 0;
+    }
+    Py_DECREF(array);
+    return rc ? -1 : 0;
+}
+
+/* The message of a frame that passed every check (fields set directly: already checked). */
+static PyObject *build(Decoder *self, const unsigned char *payload, uint32_t seq, double ts, const double *v,
+                       uint32_t buttons) {
+    PyObject *cls = self->kind == TYPE_STATE ? state_cls : force_cls;
+    PyObject *empty = PyTuple_New(0);
+    PyObject *msg = empty ? PyBaseObject_Type.tp_new((PyTypeObject *)cls, empty, NULL) : NULL;
+    Py_XDECREF(empty);
+    PyObject *dict = msg ? instance_dict(msg) : NULL;
+    PyObject *raw = dict ? PyBytes_FromStringAndSize((const char *)payload, self->payload_size) : NULL;
+    int rc = raw == NULL || put_arrays(dict, self->kind, raw) < 0;
+    Py_XDECREF(raw);
+    if (!rc && self->kind == TYPE_STATE)
+        rc = put(dict, s_gripper_angle, PyFloat_FromDouble(v[18])) < 0
              || put(dict, s_gripper_velocity, PyFloat_FromDouble(v[19])) < 0
              || put(dict, s_buttons, Py_NewRef(PyTuple_GET_ITEM(button_values, buttons))) < 0;
-    } else if (!rc) {
-        rc = put(dict, s_force, view(array, 4)) < 0 || put(dict, s_torque, view(array, 5)) < 0
-             || put(dict, s_gripper_force, PyFloat_FromDouble(v[6])) < 0;
-    }
+    else if (!rc)
+        rc = put(dict, s_gripper_force, PyFloat_FromDouble(v[6])) < 0;
     rc = rc || put(dict, s_sequence, PyLong_FromUnsignedLong(seq)) < 0
          || put(dict, s_timestamp, PyFloat_FromDouble(ts)) < 0;
-    Py_DECREF(array);
     Py_XDECREF(dict);
     if (rc) {
         Py_XDECREF(msg);
@@ -1137,8 +1180,7 @@ PyMODINIT_FUNC PyInit__sigma7_wire(void) {
         || intern(&s_buttons, "buttons") < 0 || intern(&s_sequence, "sequence") < 0
         || intern(&s_timestamp, "timestamp") < 0 || intern(&s_force, "force") < 0
         || intern(&s_torque, "torque") < 0 || intern(&s_gripper_force, "gripper_force") < 0
-        || intern(&s_reshape, "reshape") < 0 || intern(&s_flags, "flags") < 0
-        || intern(&s_writeable, "writeable") < 0 || intern(&s_shape, "shape") < 0
+        || intern(&s_reshape, "reshape") < 0 || intern(&s_shape, "shape") < 0
         || intern(&s_hash_x, "#x") < 0 || intern(&str_sha256, "sha256") < 0)
         return NULL;
     shape33 = Py_BuildValue("(ii)", 3, 3);

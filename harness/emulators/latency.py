@@ -8,7 +8,6 @@ scenario configures every link with the same `LinkImpairment` knobs.
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import numpy as np
@@ -37,13 +36,6 @@ class LinkImpairment(FileModel):
     )
 
 
-@dataclass(order=True)
-class _Pending(Generic[T]):
-    release_ns: int
-    order: int
-    item: T
-
-
 class DelayLine(Generic[T]):
     """A seeded queue that releases items once their (impaired) delay has elapsed.
 
@@ -59,7 +51,7 @@ class DelayLine(Generic[T]):
         self.stream = stream
         self._last_release_ns = -1
         self._rng = np.random.default_rng(seed)
-        self._heap: list[_Pending[T]] = []
+        self._heap: list[tuple[int, int, T]] = []  # (release ns, push count, item): unique keys, C compares
         self._count = 0
         self.dropped = 0
         self.retransmitted = 0
@@ -83,15 +75,15 @@ class DelayLine(Generic[T]):
         release_ns = round((now + delay) * 1e9)
         if self.stream:
             release_ns = self._last_release_ns = max(release_ns, self._last_release_ns)
-        heapq.heappush(self._heap, _Pending(release_ns, self._count, item))
+        heapq.heappush(self._heap, (release_ns, self._count, item))
 
     def pop_due(self, now: float) -> list[T]:
         """Every item whose release time is at or before `now`, in release order."""
         now_ns = round(now * 1e9)
         due: list[T] = []
         heap = self._heap
-        while heap and heap[0].release_ns <= now_ns:
-            due.append(heapq.heappop(heap).item)
+        while heap and heap[0][0] <= now_ns:
+            due.append(heapq.heappop(heap)[2])
         return due
 
     def __len__(self) -> int:
