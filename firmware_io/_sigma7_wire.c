@@ -212,8 +212,29 @@ static PyObject *sentence(int violation, const double *v, double figure) {
     return out;
 }
 
-/* n doubles from a sequence of numbers (at least n long). 0 on success. */
+/* 1 with out filled (in C order) if obj is a float64 buffer of exactly n values, such as a
+ * numpy array of any shape and strides (no Python objects made); 0 if it is not one. */
+static int array_doubles(PyObject *obj, double *out, Py_ssize_t n) {
+    Py_buffer view;
+    if (!PyObject_CheckBuffer(obj))
+        return 0;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_RECORDS_RO) < 0) {
+        PyErr_Clear();
+        return 0;
+    }
+    int ok = view.itemsize == 8 && view.len == n * 8 && view.format != NULL
+             && (strcmp(view.format, "d") == 0 || strcmp(view.format, "=d") == 0)
+             && PyBuffer_ToContiguous(out, &view, n * 8, 'C') == 0;
+    PyBuffer_Release(&view);
+    if (!ok)
+        PyErr_Clear();
+    return ok;
+}
+
+/* n doubles from such an array or from any sequence of at least n numbers. 0 on success. */
 static int doubles_from_sequence(PyObject *seq, double *out, Py_ssize_t n, const char *what) {
+    if (array_doubles(seq, out, n))
+        return 0;
     PyObject *fast = PySequence_Fast(seq, what);
     if (fast == NULL)
         return -1;
@@ -260,7 +281,8 @@ static PyObject *py_state_violation(PyObject *mod, PyObject *values) {
     double v[STATE_VALUES], figure = 0.0;
     if (!limits_ready() || doubles_from_sequence(values, v, STATE_VALUES, "STATE values") < 0)
         return NULL;
-    return violation_result(state_check(v, &figure), v, figure);
+    int violation = state_check(v, &figure); /* before figure is read */
+    return violation_result(violation, v, figure);
 }
 
 PyDoc_STRVAR(force_violation_doc,
@@ -272,7 +294,8 @@ static PyObject *py_force_violation(PyObject *mod, PyObject *values) {
     double v[FORCE_VALUES], figure = 0.0;
     if (!limits_ready() || doubles_from_sequence(values, v, FORCE_VALUES, "FORCE values") < 0)
         return NULL;
-    return violation_result(force_check(v, &figure), v, figure);
+    int violation = force_check(v, &figure); /* before figure is read */
+    return violation_result(violation, v, figure);
 }
 
 /* n doubles from an object's float64 array attribute (C-contiguous, native order). */
@@ -280,16 +303,8 @@ static int doubles_from_array(PyObject *obj, PyObject *name, double *out, Py_ssi
     PyObject *array = PyObject_GetAttr(obj, name);
     if (array == NULL)
         return -1;
-    Py_buffer view;
-    int rc = PyObject_GetBuffer(array, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT);
+    int ok = array_doubles(array, out, n);
     Py_DECREF(array);
-    if (rc < 0)
-        return -1;
-    int ok = view.itemsize == 8 && view.len == n * 8 && view.format != NULL
-             && (strcmp(view.format, "d") == 0 || strcmp(view.format, "=d") == 0);
-    if (ok)
-        memcpy(out, view.buf, (size_t)n * 8);
-    PyBuffer_Release(&view);
     if (!ok)
         PyErr_Format(PyExc_TypeError, "%U must be a float64 array of %zd values", name, n);
     return ok ? 0 : -1;
@@ -301,37 +316,24 @@ PyDoc_STRVAR(beyond_stops_doc,
 
 static PyObject *py_beyond_stops(PyObject *mod, PyObject *position) {
     double p[3];
-    if (!limits_ready())
-        return NULL;
-    if (PyObject_CheckBuffer(position)) {
-        Py_buffer view;
-        if (PyObject_GetBuffer(position, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
-            int ok = view.itemsize == 8 && view.len >= 24 && view.format && strcmp(view.format, "d") == 0;
-            if (ok)
-                memcpy(p, view.buf, 24);
-            PyBuffer_Release(&view);
-            if (ok)
-                return PyBool_FromLong(beyond(p));
-        } else {
-            PyErr_Clear();
-        }
-    }
-    if (doubles_from_sequence(position, p, 3, "a position") < 0)
+    if (!limits_ready() || doubles_from_sequence(position, p, 3, "a position") < 0)
         return NULL;
     return PyBool_FromLong(beyond(p));
 }
 
 PyDoc_STRVAR(rotation_error_doc,
 "rotation_error(r) -> (err, det)\n\n"
-"(||R^T R - I||_F, det R) of a row-major 3x3 given as 9 numbers, in plain floats.");
+"(||R^T R - I||_F, det R) of a row-major 3x3: 9 numbers, or a float64 3x3 array as it is.");
 
 static PyObject *py_rotation_error(PyObject *mod, PyObject *r) {
     double v[9], err, det;
-    Py_ssize_t n = PyObject_Length(r);
-    if (n != 9)
-        return n < 0 ? NULL : PyErr_Format(PyExc_ValueError, "rotation_error needs 9 numbers, got %zd", n);
-    if (doubles_from_sequence(r, v, 9, "rotation_error needs 9 numbers") < 0)
-        return NULL;
+    if (!array_doubles(r, v, 9)) {
+        Py_ssize_t n = PyObject_Length(r);
+        if (n != 9)
+            return n < 0 ? NULL : PyErr_Format(PyExc_ValueError, "rotation_error needs 9 numbers, got %zd", n);
+        if (doubles_from_sequence(r, v, 9, "rotation_error needs 9 numbers") < 0)
+            return NULL;
+    }
     rotation_err(v, &err, &det);
     return Py_BuildValue("(dd)", err, det);
 }
