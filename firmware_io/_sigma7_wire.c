@@ -737,6 +737,7 @@ typedef struct {
     unsigned char *buf;
     Py_ssize_t len, cap;
     int in_garbage;
+    int busy;                /* inside feed: the HMAC call-back may switch threads */
     int has_last;
     uint32_t last_seq;
     double last_ts;
@@ -749,6 +750,10 @@ static int decoder_init(Decoder *self, PyObject *args, PyObject *kwds) {
     PyObject *frame_type = NULL, *key = Py_None;
     if (!PyArg_ParseTupleAndKeywords(args, kwds, "|OO", kwlist, &frame_type, &key))
         return -1;
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "StreamDecoder.__init__ during feed");
+        return -1;
+    }
     long kind = TYPE_STATE;
     if (frame_type != NULL) {
         kind = PyLong_Check(frame_type) ? PyLong_AsLong(frame_type) : -1;
@@ -952,6 +957,10 @@ static PyObject *decoder_feed(Decoder *self, PyObject *arg) {
     }
     if (!bound() || !limits_ready())
         return NULL;
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "StreamDecoder.feed called again before it returned (another thread?)");
+        return NULL;
+    }
     if (PyObject_GetBuffer(arg, &data, PyBUF_SIMPLE) < 0)
         return NULL;
     if (self->len + data.len > self->cap) {
@@ -971,6 +980,7 @@ static PyObject *decoder_feed(Decoder *self, PyObject *arg) {
     PyObject *out = PyList_New(0);
     if (out == NULL)
         return NULL;
+    self->busy = 1;
     unsigned char *buf = self->buf;
     Py_ssize_t n = self->len, pos = 0, body = self->frame_size - CRC_SIZE;
     for (;;) {
@@ -1028,10 +1038,12 @@ static PyObject *decoder_feed(Decoder *self, PyObject *arg) {
     }
     memmove(buf, buf + pos, (size_t)(n - pos));
     self->len = n - pos;
+    self->busy = 0;
     return out;
 error:
     memmove(buf, buf + pos, (size_t)(n - pos));
     self->len = n - pos;
+    self->busy = 0;
     Py_DECREF(out);
     return NULL;
 }
