@@ -129,7 +129,7 @@ def _newest(link: Connection, stream: EndoscopeStream) -> Snapshot | None:
     snapshot = link.recv()
     while snapshot is not None and link.poll():
         snapshot = link.recv()
-        stream.superseded += snapshot is not None
+        stream.superseded += 1  # the waiting one is dropped: a newer snapshot or the close came
     return snapshot
 
 
