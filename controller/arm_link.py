@@ -70,5 +70,5 @@ def sample_ok(state) -> bool:
     if not (math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2])
             and math.isfinite(state.gripper_angle)):
         return False
-    err, det = rotation_error(state.rotation.ravel().tolist())
+    err, det = rotation_error(state.rotation)
     return err < ORTHONORMAL_TOL and det > 0.0

@@ -366,7 +366,7 @@ class Controller:
         clamped = jaw != gripper
         if clamped:
             self._event(now, arm, "clamped", f"gripper {gripper:.3f} rad clamped to the jaw limits {JAW_LIMITS}")
-        err, det = rotation_error(target[:3, :3].ravel().tolist())
+        err, det = rotation_error(target[:3, :3])
         if not (err < ORTHONORMAL_TOL and det > 0.0):
             self._event(now, arm, "refused", f"target rotation not orthonormal (|R^T R - I| = {err:.2g})")
             self._hold(link)

@@ -45,6 +45,7 @@ _LEVEL = np.eye(3)  # a hand held level
 _LEVEL.flags.writeable = False
 _STILL = np.zeros(3)
 _STILL.flags.writeable = False
+_PRESENT, _PRESENT_CLUTCHED = Buttons.PRESENCE, Buttons.PRESENCE | Buttons.CLUTCH  # built once, not per hand state
 
 
 def aim_joints(p_base: np.ndarray) -> np.ndarray:
@@ -62,7 +63,7 @@ def hand_state(position: np.ndarray, velocity: np.ndarray, gripper: float = 0.3,
                rotation: np.ndarray = _LEVEL) -> Sigma7State:
     """A sigma.7 state for a present hand at `position` (master frame), held at `rotation`
     (level by default; `aligned_hands` gives the one aligned with the tool)."""
-    buttons = Buttons.PRESENCE | (Buttons.CLUTCH if clutch else Buttons(0))
+    buttons = _PRESENT_CLUTCHED if clutch else _PRESENT
     return Sigma7State(
         position=position, rotation=rotation, linear_velocity=velocity, angular_velocity=_STILL,
         gripper_angle=gripper, gripper_velocity=0.0, buttons=buttons,
