@@ -4,7 +4,7 @@ which options name a network peer.
 A PSM's `bus:` goes to `can.Bus(**bus)` as it stands, so whatever python-can takes is
 allowed, within three rules checked here for the bench schema (controller.bench):
 an interface that sends onto the network is refused (FORBIDDEN_INTERFACES); an interface
-gets what it needs (INTERFACE_NEEDS: socketcand's daemon address, socketcan's CAN FD);
+gets what it needs (INTERFACE_NEEDS: a socketcand daemon's address, socketcan's CAN FD);
 and no bus reaches a network peer off loopback, since a python-can link has no
 authentication. `NETWORK_OPTIONS` classifies every python-can interface by the options
 that name a peer; a python-can release with a new interface fails
@@ -31,6 +31,7 @@ FORBIDDEN_INTERFACES = {"udp_multicast": "it sends every frame onto the network;
 #: in-process buses; a vendor's Ethernet gateway is set up in its driver, not here).
 NETWORK_OPTIONS: dict[str, dict[str, str]] = {
     "socketcand": {"host": "host"},
+    "ciac-socketcand": {"host": "host"},  # firmware_io.socketcand_bus: the same protocol
     "slcan": {"channel": "url"},
     "serial": {"channel": "url"},
     "robotell": {"channel": "url"},
@@ -93,6 +94,7 @@ def network_peers(interface: str, options: dict[str, Any]) -> list[tuple[str, st
 #: what an interface needs beyond `interface` and `channel` (None: any value)
 INTERFACE_NEEDS: dict[str, dict[str, Any]] = {
     "socketcand": {"host": None, "port": None},
+    "ciac-socketcand": {"host": None, "port": None},
     "socketcan": {"fd": True},  # the joint bus is CAN FD: 32-byte SETPOINT, 64-byte STATE
 }
 

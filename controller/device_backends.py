@@ -3,7 +3,8 @@
 Each turns one validated device of a bench file into the connected client the controller
 holds, and registers its closing on the opening's stack. The quirks of python-can's
 socketcand client (a connection retried for 10 s, a warning per partial TCP read) are
-handled here, where its bus is opened.
+handled here, where its bus is opened; the project's own socketcand client
+(`ciac-socketcand`) gets the same fail-fast check of the daemon's address.
 """
 from __future__ import annotations
 
@@ -49,14 +50,19 @@ _SOCKETCAND_LOG = logging.getLogger("can.interfaces.socketcand.socketcand")
 _SOCKETCAND_FILTER = _PartialReadsAreNormal()
 
 
-def _socketcand_preflight(kwargs: dict[str, Any]) -> None:
-    # python-can retries a refused connection in a tight loop for 10 s, logging each try:
-    # fail at once instead when nothing listens.
+def _daemon_listens(kwargs: dict[str, Any]) -> None:
+    # both clients retry a refused connection for up to 10 s (python-can in a tight loop,
+    # logging each try): fail at once instead when nothing listens.
     socket.create_connection((kwargs["host"], int(kwargs["port"])), timeout=2.0).close()
+
+
+def _socketcand_preflight(kwargs: dict[str, Any]) -> None:
+    _daemon_listens(kwargs)
     _SOCKETCAND_LOG.addFilter(_SOCKETCAND_FILTER)  # adding the same filter twice keeps one
 
 
-_BUS_PREFLIGHT: dict[str, Callable[[dict[str, Any]], None]] = {"socketcand": _socketcand_preflight}
+_BUS_PREFLIGHT: dict[str, Callable[[dict[str, Any]], None]] = {"socketcand": _socketcand_preflight,
+                                                              "ciac-socketcand": _daemon_listens}
 
 
 class PsmCan:

@@ -275,7 +275,7 @@ class EmulatedDvrk:
         psms = {
             name: PsmCanConfig(
                 backend="psm-can",
-                bus=CanBusConfig(interface="socketcand", host=host, port=port, channel=name, tcp_tune=True),
+                bus=CanBusConfig(interface="ciac-socketcand", host=host, port=port, channel=name),
                 R_camera_psm=tuple(tuple(row) for row in (np.round(self.scene.T_camera_psm(arm)[:3, :3], 12) + 0.0).tolist()),
             )
             for arm, (_, name) in PAIRS.items()

@@ -26,11 +26,10 @@ psms:
   psm1:
     backend: psm-can
     bus:                      # keyword arguments of can.Bus(...)
-      interface: socketcand   # python-can's client of the socketcand server that emulate runs
-      channel: psm1
+      interface: ciac-socketcand  # firmware_io.socketcand_bus, a client of the socketcand server that
+      channel: psm1               # emulate runs; python-can's `socketcand` speaks the same bytes
       host: 127.0.0.1
       port: 29536
-      tcp_tune: true          # TCP_NODELAY: setpoints leave at once, not batched by Nagle
     R_camera_psm:
     - [0.707106781187, 0.0, 0.707106781187]
     - [0.0, -1.0, 0.0]
@@ -38,11 +37,10 @@ psms:
   psm2:
     backend: psm-can
     bus:
-      interface: socketcand
+      interface: ciac-socketcand
       channel: psm2
       host: 127.0.0.1
       port: 29536
-      tcp_tune: true
     R_camera_psm:
     - [0.707106781187, 0.0, 0.707106781187]
     - [0.0, -1.0, 0.0]

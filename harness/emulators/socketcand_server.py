@@ -1,10 +1,11 @@
-"""A socketcand server on loopback: python-can's `socketcand` client reaches an in-process bus.
+"""A socketcand server on loopback: a socketcand client in another process reaches an in-process bus.
 
 Why it exists: `ciac-harness emulate` keeps both PSMs and their buses in one process and
 the controller runs in another. This kernel has no vcan, and python-can's udp_multicast
 would leave loopback, so the bus crosses the process boundary as socketcand's ASCII
-protocol over TCP on 127.0.0.1. The controller's side is python-can's own client
-(`interface: socketcand` in a bench file): a configuration change, no code of ours.
+protocol over TCP on 127.0.0.1. The controller's side is either python-can's own client
+(`interface: socketcand` in a bench file) or the project's leaner one of the same bytes
+(`interface: ciac-socketcand`, firmware_io/socketcand_bus.py), which emulate's bench uses.
 
 The protocol, raw mode only, exactly as python-can 4.6's client speaks it:
 

@@ -1,0 +1,197 @@
+"""A socketcand raw-mode client for the 1 kHz joint bus: `can.Bus(interface="ciac-socketcand", host=..., port=..., channel=...)`.
+
+Why a second client beside python-can's `socketcand`: at wall clock each arm polls and
+sends every millisecond, and python-can's client spends about 50 us a poll and 40 us a
+send here (a select and a recv per call, every debug line formatted, per-byte text work),
+which for two arms was most of a dry-run tick, and each of its system calls is one more
+point where the tick hands the GIL to a worker (issue 12, point 5). This one reads
+everything the kernel holds with one non-blocking `recv` when its inbox is empty, parses
+the lines with bytes operations, and writes each frame with one `send`.
+
+The bytes are python-can's: a frame goes out as python-can 4.6's client writes it
+(`< send ID LEN B0 B1 ... >`, LEN and bytes in unpadded hex; tests/test_socketcand_bus.py
+compares the two clients' bytes), and the server's `< frame ID SECONDS.USECS HEXDATA >`
+and `< error ID SECONDS.USECS >` become the same `can.Message`s, except that a frame
+longer than 8 bytes is marked `is_fd` (only CAN FD has such frames; python-can leaves the
+flag off). The handshake (`< hi >`, `< open CHANNEL >`, `< rawmode >`, each answered
+`< ok >`) reads whole lines, so a frame in the same TCP segment as an `< ok >` is kept,
+not a failed handshake. A line that is not a frame is counted in `malformed` and skipped.
+
+A closed or reset connection raises `can.CanOperationError` from `recv` and `send`,
+which `PsmClient` counts (`recv_error`, `send_errors`); what was already read is handed
+out first. Registered through the `can.interface` entry point in pyproject.toml, so a
+bench file picks it with `interface: ciac-socketcand`.
+"""
+from __future__ import annotations
+
+import select
+import socket
+import time
+from collections import deque
+from typing import Any
+
+import can
+from can.bus import LOG
+
+from firmware_io.sigma7 import SendQueue
+
+#: one recv's worth; a read that fills it is followed by another before parsing
+_READ = 65536
+#: an unterminated line longer than this is garbage (a 64-byte frame's line is ~160 chars)
+_LONGEST_LINE = 512
+_HEX = [f"{value:x}" for value in range(256)]  # python-can's `{b:x}` of every byte
+
+
+class SocketcandBus(can.BusABC):
+    """One client session on a socketcand daemon's `channel`, in raw mode."""
+
+    def __init__(self, channel: str, host: str, port: int, connect_timeout: float = 10.0,
+                 tcp_tune: bool = True, **kwargs: Any) -> None:
+        """`tcp_tune` is python-can's option; here TCP_NODELAY is always on (a setpoint must
+        leave at once), so it is accepted for bench files written for either client."""
+        self.channel = channel
+        self.channel_info = f"ciac-socketcand on {channel}@{host}:{port}"
+        self.malformed = 0  # lines from the daemon that were not a frame
+        self._buffer = b""
+        self._inbox: deque[can.Message] = deque()
+        self._drained = False  # the last read found the kernel's buffer empty after its data
+        self._sock = _connect(host, int(port), connect_timeout)
+        try:
+            self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._handshake(channel, connect_timeout)
+        except BaseException:
+            self._sock.close()
+            raise
+        self._sock.setblocking(False)
+        self._out = SendQueue(self._sock)
+        super().__init__(channel=channel, **kwargs)
+
+    def _handshake(self, channel: str, timeout: float) -> None:
+        self._sock.settimeout(timeout)
+        for command in (None, f"< open {channel} >", "< rawmode >"):
+            if command is not None:
+                self._sock.sendall(command.encode("ascii"))
+            reply = self._line()
+            wanted = "< hi >" if command is None else "< ok >"
+            if reply != wanted:
+                raise can.CanInitializationError(f"socketcand answered {reply!r} to {command or 'the connection'}, "
+                                                 f"expected {wanted!r}")
+
+    def _line(self) -> str:
+        """The next whole `< ... >` line of the handshake (blocking, within the socket's timeout)."""
+        while b">" not in self._buffer:
+            data = self._sock.recv(_READ)
+            if not data:
+                raise can.CanInitializationError("socketcand closed the connection during the handshake")
+            self._buffer += data
+        line, _, self._buffer = self._buffer.partition(b">")
+        return (line + b">").strip().decode("ascii", "replace")
+
+    # --- receiving ------------------------------------------------------------------
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """python-can's `recv`; a poll (`timeout=0`) with no filters set skips its clock reads and loop."""
+        if timeout == 0 and self._filters is None:
+            msg = self._recv_internal(0)[0]
+            if msg is not None and LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):  # python-can's trace, when on
+                LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+            return msg
+        return super().recv(timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        inbox = self._inbox
+        if inbox:
+            return inbox.popleft(), False
+        if timeout == 0 and self._drained:
+            # the read that filled the inbox emptied the kernel's buffer: the poll that took
+            # those frames ends here, and the next one reads again (one system call a poll)
+            self._drained = False
+            return None, False
+        if timeout != 0 and not select.select([self._sock], [], [], timeout)[0]:
+            return None, False
+        self._read()
+        return (inbox.popleft() if inbox else None), False
+
+    def _read(self) -> None:
+        """Take what the kernel holds, then parse every complete line into the inbox."""
+        chunks, lost = [self._buffer], None
+        while True:
+            try:
+                data = self._sock.recv(_READ)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as error:  # ECONNRESET
+                lost = f"socketcand connection lost: {error}"
+                break
+            if not data:
+                lost = "socketcand closed the connection"
+                break
+            chunks.append(data)
+            if len(data) < _READ:
+                break
+        self._parse(b"".join(chunks))
+        self._drained = bool(self._inbox) and lost is None
+        if lost is not None and not self._inbox:  # what arrived before the loss is handed out first
+            raise can.CanOperationError(lost)
+
+    def _parse(self, text: bytes) -> None:
+        *lines, rest = text.split(b">")
+        if len(rest) > _LONGEST_LINE:
+            self.malformed += 1
+            rest = b""
+        self._buffer = rest
+        for line in lines:
+            message = self._message(line.split())
+            if message is None:
+                self.malformed += 1
+            else:
+                self._inbox.append(message)
+
+    def _message(self, parts: list[bytes]) -> can.Message | None:
+        """The frame of one line's words (`<`, `frame`, ID, SECONDS.USECS[, HEXDATA]), or None."""
+        try:
+            if parts[0] != b"<":
+                return None
+            kind, ident, stamp = parts[1], parts[2], float(parts[3])
+            if kind == b"frame" and len(parts) <= 5:
+                data = bytearray.fromhex(parts[4].decode("ascii")) if len(parts) == 5 else bytearray()
+                return can.Message(timestamp=stamp, arbitration_id=int(ident, 16), data=data, dlc=len(data),
+                                   is_extended_id=len(ident) != 3, is_fd=len(data) > 8, is_rx=True,
+                                   channel=self.channel)
+            if kind == b"error" and len(parts) == 4:  # no payload: python-can's client gives one zero byte
+                return can.Message(timestamp=stamp, arbitration_id=int(ident, 16) & 0x1FFFFFFF, is_error_frame=True,
+                                   data=bytearray(1), dlc=1, is_extended_id=True, is_rx=True, channel=self.channel)
+        except (IndexError, ValueError, UnicodeDecodeError):
+            pass
+        return None
+
+    # --- sending --------------------------------------------------------------------
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Write one frame as python-can's client does; `timeout` is ignored (the socket never blocks)."""
+        if msg.is_extended_id:
+            ident = f"{msg.arbitration_id & 0x1FFFFFFF:08X}"
+        else:
+            ident = f"{msg.arbitration_id & 0x7FF:03X}"
+        length = msg.dlc
+        hexed = " ".join([_HEX[value] for value in msg.data[:length]])
+        if not self._out.send(f"< send {ident} {length:X} {hexed} >".encode("ascii")):
+            problem = "the connection is closed" if not self._out.open else "its send backlog is full"
+            raise can.CanOperationError(f"socketcand frame not sent: {problem}")
+
+    def fileno(self) -> int:
+        return self._sock.fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._sock.close()
+
+
+def _connect(host: str, port: int, timeout: float) -> socket.socket:
+    """A TCP connection to the daemon, retried (a daemon may still be starting) for `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return socket.create_connection((host, port), timeout=max(0.1, deadline - time.monotonic()))
+        except OSError as error:
+            if time.monotonic() >= deadline:
+                raise can.CanInitializationError(f"socketcand at {host}:{port} not reachable: {error}") from error
+            time.sleep(0.05)
