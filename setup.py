@@ -4,6 +4,7 @@ CFLAGS = ["-O2", "-ffp-contract=off"]
 setup(ext_modules=[
     Extension("firmware_io._sigma7_wire", ["firmware_io/_sigma7_wire.c"], extra_compile_args=CFLAGS),
     Extension("firmware_io._psm_wire", ["firmware_io/_psm_wire.c"], extra_compile_args=CFLAGS),
+    Extension("firmware_io._socket_io", ["firmware_io/_socket_io.c"], extra_compile_args=CFLAGS),
     Extension("controller._kinematics", ["controller/_kinematics.c"], depends=["controller/_doubles.h"],
               extra_compile_args=CFLAGS),
     Extension("controller._servo_math", ["controller/_servo_math.c"], depends=["controller/_doubles.h"],

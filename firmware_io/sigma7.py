@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from firmware_io.clock import Clock
+from firmware_io.socket_io import SendQueue, read_available
 from firmware_io.sigma7_auth import decode_hello, encode_hello, new_nonce, session_keys
 from firmware_io.sigma7_frames import (
     HELLO_SIZE,
@@ -43,74 +44,6 @@ __all__ = [
     "ORDERING_REJECTS", "HapticDevice", "MasterHealth", "SendQueue", "Sigma7Client", "Sigma7State", "StreamDecoder",
     "encode_force", "encode_frame", "encode_state", "integrity_rejects", "read_available", "state_payload",
 ]
-
-_RECV_CHUNK = 65536
-
-
-def read_available(sock: socket.socket) -> tuple[bytes, bool]:
-    """Every byte a non-blocking socket holds now, and whether the peer is still there.
-
-    A TCP recv returns all that is queued up to the buffer size, so a short read means the
-    queue was empty (one syscall per poll in the usual case). A reset or an orderly close
-    both end the link; neither raises, because a silent master is something the
-    supervisor handles, not a crash.
-    """
-    chunks: list[bytes] = []
-    while True:
-        try:
-            chunk = sock.recv(_RECV_CHUNK)
-        except (BlockingIOError, InterruptedError):
-            return b"".join(chunks), True
-        except OSError:  # ECONNRESET, ETIMEDOUT, EBADF after close
-            return b"".join(chunks), False
-        if not chunk:
-            return b"".join(chunks), False
-        chunks.append(chunk)
-        if len(chunk) < _RECV_CHUNK:
-            return b"".join(chunks), True
-
-
-class SendQueue:
-    """Writes whole frames to a non-blocking socket without ever blocking or tearing a frame.
-
-    What the kernel will not take now waits here and goes out first on the next flush.
-    If the peer stops reading, the backlog is capped (`limit` bytes): new frames are then
-    dropped and counted, since a late force or state sample is worth less than a fresh one.
-    """
-
-    def __init__(self, sock: socket.socket, limit: int = 64 * 1024) -> None:
-        self._sock = sock
-        self._pending = bytearray()
-        self._limit = limit
-        self.bytes_sent = 0
-        self.dropped_frames = 0
-        self.open = True
-
-    def __len__(self) -> int:
-        return len(self._pending)
-
-    def send(self, frame: bytes) -> bool:
-        """Queue one frame and flush; False if it was dropped (backlog full) or the link is down."""
-        if not self.open or len(self._pending) + len(frame) > self._limit:
-            self.dropped_frames += 1
-            return False
-        self._pending += frame
-        return self.flush()
-
-    def flush(self) -> bool:
-        """Hand the kernel as much of the backlog as it takes; False once the link is down."""
-        while self.open and self._pending:
-            try:
-                sent = self._sock.send(self._pending)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:  # EPIPE, ECONNRESET
-                self.open = False
-                break
-            self.bytes_sent += sent
-            del self._pending[:sent]
-        return self.open
-
 
 #: decoder reject reasons that are only refusals (a jittery link reorders frames without
 #: being broken); every other reason counts towards the supervisor's HOLD budget

@@ -6,7 +6,8 @@ send here (a select and a recv per call, every debug line formatted, per-byte te
 which for two arms was most of a dry-run tick, and each of its system calls is one more
 point where the tick hands the GIL to a worker (issue 12, point 5). This one reads
 everything the kernel holds with one non-blocking `recv` when its inbox is empty, parses
-the lines with bytes operations, and writes each frame with one `send`.
+the lines with bytes operations, and writes each frame with one `send`; both calls keep
+the GIL (firmware_io.socket_io).
 
 The bytes are python-can's: a frame goes out as python-can 4.6's client writes it
 (`< send ID LEN B0 B1 ... >`, LEN and bytes in unpadded hex; tests/test_socketcand_bus.py
@@ -33,10 +34,8 @@ from typing import Any
 import can
 from can.bus import LOG
 
-from firmware_io.sigma7 import SendQueue
+from firmware_io.socket_io import SendQueue, read_available
 
-#: one recv's worth; a read that fills it is followed by another before parsing
-_READ = 65536
 #: an unterminated line longer than this is garbage (a 64-byte frame's line is ~160 chars)
 _LONGEST_LINE = 512
 _HEX = [f"{value:x}" for value in range(256)]  # python-can's `{b:x}` of every byte
@@ -80,7 +79,7 @@ class SocketcandBus(can.BusABC):
     def _line(self) -> str:
         """The next whole `< ... >` line of the handshake (blocking, within the socket's timeout)."""
         while b">" not in self._buffer:
-            data = self._sock.recv(_READ)
+            data = self._sock.recv(4096)
             if not data:
                 raise can.CanInitializationError("socketcand closed the connection during the handshake")
             self._buffer += data
@@ -113,25 +112,11 @@ class SocketcandBus(can.BusABC):
 
     def _read(self) -> None:
         """Take what the kernel holds, then parse every complete line into the inbox."""
-        chunks, lost = [self._buffer], None
-        while True:
-            try:
-                data = self._sock.recv(_READ)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as error:  # ECONNRESET
-                lost = f"socketcand connection lost: {error}"
-                break
-            if not data:
-                lost = "socketcand closed the connection"
-                break
-            chunks.append(data)
-            if len(data) < _READ:
-                break
-        self._parse(b"".join(chunks))
-        self._drained = bool(self._inbox) and lost is None
-        if lost is not None and not self._inbox:  # what arrived before the loss is handed out first
-            raise can.CanOperationError(lost)
+        data, still_open = read_available(self._sock)
+        self._parse(self._buffer + data if self._buffer else data)
+        self._drained = bool(self._inbox) and still_open
+        if not still_open and not self._inbox:  # what arrived before the loss is handed out first
+            raise can.CanOperationError("socketcand connection closed or reset")
 
     def _parse(self, text: bytes) -> None:
         *lines, rest = text.split(b">")

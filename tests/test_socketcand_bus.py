@@ -219,7 +219,7 @@ def test_a_closed_daemon_hands_out_what_came_then_raises(daemon):
         conn.close()
         got = receive(bus, 1)
         assert [bytes(m.data) for m in got] == [b"\x01\x02"]
-        with pytest.raises(can.CanOperationError, match="closed the connection"):
+        with pytest.raises(can.CanOperationError, match="connection closed"):
             for _ in range(100):
                 bus.recv(timeout=0)
                 time.sleep(0.001)

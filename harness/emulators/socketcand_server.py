@@ -55,7 +55,7 @@ from dataclasses import dataclass, fields
 import can
 from can.util import CAN_FD_DLC
 
-from firmware_io.sigma7 import SendQueue
+from firmware_io.socket_io import SendQueue
 from firmware_io.net import is_loopback
 
 #: an unterminated command longer than this is garbage (the longest valid one is ~210 chars)

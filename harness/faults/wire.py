@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from firmware_io.sigma7 import SendQueue
+from firmware_io.socket_io import SendQueue
 from firmware_io.sigma7_frames import HEADER, STATE_PAYLOAD, FrameType, encode_frame
 
 #: what a mutation returns for one frame: the chunks written in its place, now
