@@ -61,6 +61,8 @@ _run_ids = itertools.count()
 
 #: s a thread may hold the GIL while the 1 kHz loop's thread waits for it (see `Pacer`)
 GIL_SLICE = 2e-4
+#: s a thread waits for the GIL while the loop's thread runs a tick (Python's default)
+TICK_SLICE = 5e-3
 
 
 class Pacer:
@@ -70,10 +72,15 @@ class Pacer:
     counts as an overrun and the schedule restarts from it, never bursting to catch up.
     Lateness of every tick is kept (8 bytes a tick) for the end-of-run figures.
 
-    While it runs, the interpreter's switch interval is `GIL_SLICE` instead of Python's
-    5 ms: a thread beside the loop (a worker, a server's streaming thread) that runs
-    Python holds the GIL that long before the waiting loop thread gets it, which at 5 ms
-    is five missed deadlines.
+    The interpreter's switch interval, how long a thread waiting for the GIL lets the
+    holder run before it forces a hand-over, is switched twice a tick. Between ticks it is
+    `GIL_SLICE` instead of Python's 5 ms: a thread beside the loop (a worker, a server's
+    streaming thread) that runs Python holds the GIL that long before the waking loop
+    thread gets it, which at 5 ms is five missed deadlines. During a tick it is
+    `TICK_SLICE`: a worker that wants the GIL waits for the tick to end (the tick sleeps
+    within a period) instead of forcing the loop's thread out every 0.2 ms and holding
+    the GIL as long again. The tick's own socket calls keep the GIL (firmware_io.socket_io),
+    so its sleep is its one hand-over.
     """
 
     def __init__(self, clock: Clock, period: float = PERIOD, sleep: Callable[[float], None] = time.sleep) -> None:
@@ -95,7 +102,7 @@ class Pacer:
             sys.setswitchinterval(before)
 
     def _run(self, step: Callable[[float], None], duration: float | None, stop: threading.Event | None) -> None:
-        clock, period = self.clock, self.period
+        clock, period, switch = self.clock, self.period, sys.setswitchinterval
         anchor, n = clock.now(), 0  # deadline n is anchor + n * period: no drift from summing periods
         end = None if duration is None else anchor + duration
         while stop is None or not stop.is_set():
@@ -111,7 +118,11 @@ class Pacer:
                 self.overruns += 1
                 anchor, n = now, 0
             self.lateness.append(late)
-            step(now)
+            switch(TICK_SLICE)
+            try:
+                step(now)
+            finally:
+                switch(GIL_SLICE)
             self.ticks += 1
             n += 1
 

@@ -14,7 +14,7 @@ from controller.bench import load_bench
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import Buttons
 from harness.dry_run import DryRun
-from harness.emulate import EmulatedDvrk, EmulatePorts, Pacer, WanderingHand
+from harness.emulate import GIL_SLICE, TICK_SLICE, EmulatedDvrk, EmulatePorts, Pacer, WanderingHand
 
 BUNDLED = Path(__file__).resolve().parent.parent / "harness" / "benches" / "emulated.yaml"
 
@@ -40,6 +40,20 @@ def test_the_pacer_steps_once_per_period_and_never_bursts_after_an_overrun():
     assert pacer.ticks == len(calls) == 10 and pacer.overruns == 1
     figures = pacer.figures()
     assert figures["late_max_us"] == pytest.approx(2500.0) and figures["late_median_us"] == pytest.approx(0.0)
+
+
+def test_a_worker_waits_for_the_tick_and_the_tick_waits_little_for_a_worker():
+    clock = SimulatedClock()
+    inside, between = [], []
+
+    def sleep(seconds):
+        between.append(sys.getswitchinterval())
+        clock.advance(seconds)
+
+    before = sys.getswitchinterval()
+    Pacer(clock, 0.001, sleep=sleep).run(lambda now: inside.append(sys.getswitchinterval()), duration=0.005)
+    assert inside == pytest.approx([TICK_SLICE] * 5) and between == pytest.approx([GIL_SLICE] * len(between))
+    assert len(between) >= 5 and sys.getswitchinterval() == before  # restored when the loop ends
 
 
 def test_the_pacer_stops_when_told():
