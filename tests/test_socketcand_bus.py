@@ -14,7 +14,7 @@ import pytest
 
 from firmware_io.psm_codec import PsmCodec
 from firmware_io.socketcand_bus import SocketcandBus
-from test_socketcand_server import world  # noqa: F401  (the fixture: a server with psm1, psm2)
+from test_socketcand_server import connect, world  # noqa: F401  (world: the fixture, a server with psm1, psm2)
 
 HANDSHAKE_REPLIES = (b"< ok >", b"< ok >")
 
@@ -24,26 +24,8 @@ def _deadline(seconds=5.0):
     return lambda: time.monotonic() < end
 
 
-def open_on_server(server, interface, channel="psm1", now=0.0):
-    """A client of `interface` opened while the test pumps the server."""
-    host, port = server.address
-    box = {}
-
-    def open_bus():
-        try:
-            box["bus"] = can.Bus(interface=interface, host=host, port=port, channel=channel)
-        except Exception as error:  # handed to the test thread
-            box["error"] = error
-
-    thread = threading.Thread(target=open_bus, daemon=True)
-    thread.start()
-    alive = _deadline()
-    while thread.is_alive() and alive():
-        server.pump(now)
-        thread.join(0.001)
-    if "error" in box:
-        raise box["error"]
-    return box["bus"]
+def open_on_server(server, interface, channel="psm1"):
+    return connect(server, channel, interface=interface)
 
 
 class ScriptedDaemon:

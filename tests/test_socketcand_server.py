@@ -37,14 +37,14 @@ def _deadline(seconds=5.0):
     return lambda: time.monotonic() < end
 
 
-def connect(server, channel="psm1", now=0.0):
-    """python-can's client, opened while the test pumps the server; returns the bus (or raises)."""
+def connect(server, channel="psm1", now=0.0, interface="socketcand"):
+    """A client (python-can's by default), opened while the test pumps the server; returns the bus (or raises)."""
     host, port = server.address
     box = {}
 
     def open_bus():
         try:
-            box["bus"] = can.Bus(interface="socketcand", host=host, port=port, channel=channel)
+            box["bus"] = can.Bus(interface=interface, host=host, port=port, channel=channel)
         except Exception as error:  # handed to the test thread
             box["error"] = error
 
