@@ -55,6 +55,7 @@ from dataclasses import dataclass, fields
 import can
 from can.util import CAN_FD_DLC
 
+from firmware_io._socket_io import recv_now
 from firmware_io.socket_io import SendQueue
 from firmware_io.net import is_loopback
 
@@ -111,13 +112,14 @@ def frame_line(msg: can.Message) -> str:
 
 def _read_some(sock: socket.socket, limit: int) -> tuple[bytes, bool]:
     """At most `limit` bytes from a socket that select() found readable, and whether the
-    peer is still there (nothing to read from a readable socket is its close)."""
+    peer is still there (nothing to read from a readable socket is its close). The recv
+    keeps the GIL, as the links' own reads do (firmware_io.socket_io)."""
     try:
-        data = sock.recv(limit)
-    except (BlockingIOError, InterruptedError):
-        return b"", True
+        data = recv_now(sock.fileno(), limit)
     except OSError:  # ECONNRESET
         return b"", False
+    if data is None:
+        return b"", True
     return data, bool(data)
 
 
