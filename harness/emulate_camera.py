@@ -20,7 +20,9 @@ can hide the markers whenever it wants, beside the scenario's own timed occlusio
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import signal
 import time
 from array import array
@@ -133,11 +135,25 @@ def _newest(link: Connection, stream: EndoscopeStream) -> Snapshot | None:
     return snapshot
 
 
+def leave_realtime() -> None:
+    """Run at the host's ordinary policy even when emulate was started real-time (`chrt -f`).
+
+    The endoscope is no 1 kHz loop: a frame a little late is what a real feed does. At a
+    real-time policy its rendering (about a tenth of a core) counted against the kernel's
+    real-time budget, 95 % of each second (sched_rt_runtime_us), and a CPU that uses it
+    up stalls every real-time thread on it, the PSMs' and the controller's loops too, for
+    the rest of that second's period ("RT throttling activated" in the kernel log here)."""
+    with contextlib.suppress(AttributeError, OSError):  # not Linux, or not allowed: nothing to leave
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _camera_main(scenario: ScenarioBase, seed: int, port: int, link: Connection) -> None:
     """The camera process: listen, say where, render what comes until told to close, hand back the figures."""
     from harness.lockstep.camera_link import scenario_endoscope
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it closes the camera
+    leave_realtime()
     endoscope = scenario_endoscope(scenario, seed)
     streams: list[EndoscopeStream] = []
     try:

@@ -2,6 +2,7 @@
 dead camera never stops the stepping thread."""
 from __future__ import annotations
 
+import os
 import urllib.request
 
 import numpy as np
@@ -55,3 +56,20 @@ def test_a_dead_camera_process_is_counted_and_never_raises_into_the_step(scenari
     camera.close()
     figures = camera.figures()
     assert figures["link_lost"] and figures["published"] is None
+
+
+def test_the_camera_leaves_a_real_time_policy_it_was_started_with(scenario):
+    try:
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (AttributeError, OSError):
+        pytest.skip("SCHED_FIFO is not allowed here")
+    try:
+        camera = CameraProcess(scenario, seed=1)
+        camera.start()  # spawned while this process is real-time: it starts at SCHED_FIFO 1
+    finally:
+        os.sched_setscheduler(0, *before)
+    try:
+        assert os.sched_getscheduler(camera._process.pid) == os.SCHED_OTHER
+    finally:
+        camera.close()
