@@ -14,7 +14,7 @@ arms are sent DISABLE on the way out, so they stop cleanly instead of by their w
 With a throw sequence (C-IAC's, or one the dry run runs on the recogniser's output for a
 traditional bench with recognition and task sections), the run ends when it reports the
 suture done. The loop runs with the garbage collector frozen after setup and disabled
-while it runs, collecting only when a second's status line is due (`quiet_gc`), and with
+while it runs, collecting once a second after a tick (`quiet_gc`, the Pacer's housekeeping), and with
 `--realtime P` the loop's thread runs at SCHED_FIFO P, the workers at P - 1 (`Realtime`).
 
 A dry run that can no longer reach its devices stops rather than sitting in FAULT:
@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import logging
 import math
@@ -62,7 +61,7 @@ from harness.atomic import write_atomic
 from harness.controller_view import ControllerView
 from harness.cli_defaults import BENCH_DIR, MASTER_DEADLINE, MAX_DURATION, MAX_MASTER_DEADLINE, timeline_beside
 from harness.dry_run_task import TaskWatch, load_timeline
-from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm
+from harness.emulate import PERIOD, Pacer, interrupt_on_sigterm, quiet_gc
 from harness.exit_status import BadInput, ExitStatus
 from harness.live import LiveView, live_view
 
@@ -149,7 +148,6 @@ class DryRun:
         self.update_s = array("d")  # 8 bytes a tick, no float object kept
         self.stop = threading.Event()
         self.stopped_by: str | None = None
-        self.at_status: Callable[[], None] | None = None  # the loop's housekeeping: a garbage collection (quiet_gc)
         self.lost: list[str] = []
         self._started: float | None = None
         arms = controller.links
@@ -261,8 +259,6 @@ class DryRun:
             self._seen_events = len(events)
         if now >= self._next_status:
             self._next_status = max(self._next_status + STATUS_EVERY, now)  # no burst after a stall
-            if self.at_status is not None:
-                self.at_status()
             task = "" if self.task is None else "  " + self.task.status()
             self.say(f"{now:9.3f} s  " + "  ".join(
                 f"PSM{arm} {link.supervisor.state.value} (master {_ms(link.master.age())} ms, "
@@ -418,7 +414,7 @@ class Realtime:
     enough for the camera watch. They stay real-time because of the GIL: a worker at normal
     priority preempted while it holds the GIL stalls the tick (measured: a 100 ms lateness,
     vision results 205 ms late at p99). A thread starts with its creator's policy, so
-    `demote()` (called at each status line) moves the threads started since. Linux only,
+    `demote()` (called once a second, the loop's housekeeping) moves the threads started since. Linux only,
     root or CAP_SYS_NICE; BadInput when the OS refuses."""
 
     def __init__(self, priority: int) -> None:
@@ -446,26 +442,6 @@ class Realtime:
 
     def __exit__(self, *exc: object) -> None:
         os.sched_setscheduler(0, *self._before)
-
-
-@contextlib.contextmanager
-def quiet_gc() -> Iterator[Callable[[], None]]:
-    """No automatic garbage collection inside the block: what setup built (torch, the model,
-    OpenCV, about 300,000 objects; a full collection of it took 270 ms here) is frozen out of
-    the collector's sight (`gc.freeze`), and the loop calls the yielded `collect` at a moment
-    it chooses (a young-generation pass, up to 3.4 ms under load). Restored on the way out.
-    With gc.freeze alone (the collector left on) 2 of 5 two-process test runs passed, the
-    others faulting on a 50 ms tick just after both arms engaged; with this, 5 of 6 (one such
-    fault): a small sample on a loaded machine, not a proof."""
-    enabled = gc.isenabled()
-    gc.freeze()
-    gc.disable()
-    try:
-        yield lambda: gc.collect(0)
-    finally:
-        gc.unfreeze()
-        if enabled:
-            gc.enable()
 
 
 def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveView | None = None) -> int:
@@ -496,13 +472,12 @@ def _run(args: argparse.Namespace, path: Path, bench: BenchConfig, live: LiveVie
         raised = None
         try:
             with interrupt_on_sigterm(), quiet_gc() as collect:
-                def quiet_moment() -> None:
+                def housekeeping() -> None:
                     collect()
                     if priority is not None:
                         priority.demote()
 
-                run.at_status = quiet_moment
-                pacer.run(run.tick, duration=args.duration, stop=run.stop)
+                pacer.run(run.tick, duration=args.duration, stop=run.stop, housekeeping=housekeeping)
         except KeyboardInterrupt:
             print("interrupted")
         except (can.CanError, OSError) as error:  # a client let a dead link raise (see the report)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import itertools
 import signal
 import sys
@@ -63,6 +64,8 @@ _run_ids = itertools.count()
 GIL_SLICE = 2e-4
 #: s a thread waits for the GIL while the loop's thread runs a tick (Python's default)
 TICK_SLICE = 5e-3
+#: s of the loop's clock between two calls of its housekeeping (`Pacer.run`)
+HOUSEKEEPING_EVERY = 1.0
 
 
 class Pacer:
@@ -92,18 +95,22 @@ class Pacer:
         self.lateness = array("d")
 
     def run(self, step: Callable[[float], None], duration: float | None = None,
-            stop: threading.Event | None = None) -> None:
-        """Until `duration` s have passed, `stop` is set, or the caller is interrupted."""
+            stop: threading.Event | None = None, housekeeping: Callable[[], None] | None = None) -> None:
+        """Until `duration` s have passed, `stop` is set, or the caller is interrupted;
+        `housekeeping` (a garbage collection: `quiet_gc`) runs after a tick once every
+        `HOUSEKEEPING_EVERY` s, before the sleep to the next deadline."""
         before = sys.getswitchinterval()
         sys.setswitchinterval(GIL_SLICE)
         try:
-            self._run(step, duration, stop)
+            self._run(step, duration, stop, housekeeping)
         finally:
             sys.setswitchinterval(before)
 
-    def _run(self, step: Callable[[float], None], duration: float | None, stop: threading.Event | None) -> None:
+    def _run(self, step: Callable[[float], None], duration: float | None, stop: threading.Event | None,
+             housekeeping: Callable[[], None] | None) -> None:
         clock, period, switch = self.clock, self.period, sys.setswitchinterval
-        anchor, n = clock.now(), 0  # deadline n is anchor + n * period: no drift from summing periods
+        anchor, n = clock.now(), 0
+        chores_due = anchor + HOUSEKEEPING_EVERY  # deadline n is anchor + n * period: no drift from summing periods
         end = None if duration is None else anchor + duration
         while stop is None or not stop.is_set():
             now = clock.now()
@@ -125,12 +132,36 @@ class Pacer:
                 switch(GIL_SLICE)
             self.ticks += 1
             n += 1
+            if housekeeping is not None and now >= chores_due:
+                housekeeping()
+                chores_due = now + HOUSEKEEPING_EVERY
 
     def figures(self) -> dict[str, float | int]:
         late = np.frombuffer(self.lateness, dtype=float) if self.ticks else np.zeros(1)
         return {"ticks": self.ticks, "overruns": self.overruns,
                 "late_median_us": float(np.median(late) * 1e6), "late_p99_us": float(np.percentile(late, 99) * 1e6),
                 "late_max_us": float(late.max() * 1e6)}
+
+
+@contextlib.contextmanager
+def quiet_gc() -> Iterator[Callable[[], None]]:
+    """No automatic garbage collection inside the block: what setup built (torch, the model,
+    OpenCV, pybullet's world, about 300,000 objects; a full collection of it took 270 ms
+    here) is frozen out of the collector's sight (`gc.freeze`), and the loop calls the
+    yielded `collect` at a moment it chooses (a young-generation pass, up to 3.4 ms under
+    load). Restored on the way out. Both 1 kHz loops use it: the controller's dry run (with
+    gc.freeze alone, the collector left on, 2 of 5 two-process test runs passed, the others
+    faulting on a 50 ms tick just after both arms engaged; with this, 5 of 6: a small
+    sample on a loaded machine, not a proof) and emulate's physics loop."""
+    enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield lambda: gc.collect(0)
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
 
 
 @contextlib.contextmanager

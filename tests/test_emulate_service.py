@@ -1,8 +1,10 @@
 """The dry-run service: pacing (on a simulated clock), the simulated hand, the bench it serves,
 and one in-process dry run of the production controller against it (wall clock inside the
 service only; nothing about time is asserted)."""
+import gc
 import sys
 import threading
+import weakref
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -14,14 +16,15 @@ from controller.bench import load_bench
 from firmware_io.clock import MonotonicClock, SimulatedClock
 from firmware_io.sigma7 import Buttons
 from harness.dry_run import DryRun
-from harness.emulate import GIL_SLICE, TICK_SLICE, EmulatedDvrk, EmulatePorts, Pacer, WanderingHand
+from harness import emulate
+from harness.emulate import GIL_SLICE, TICK_SLICE, EmulatedDvrk, EmulatePorts, Pacer, WanderingHand, quiet_gc
 
 BUNDLED = Path(__file__).resolve().parent.parent / "harness" / "benches" / "emulated.yaml"
 
 
 def _simulated_pacer(period=0.001):
     clock = SimulatedClock()
-    return clock, Pacer(clock, period, sleep=lambda s: clock.advance(s))
+    return clock, Pacer(clock, period, sleep=lambda s: clock.advance(max(s, 1e-9)))  # at least 1 ns: a float sum of periods can fall 1e-18 s short of a deadline
 
 
 def test_the_pacer_steps_once_per_period_and_never_bursts_after_an_overrun():
@@ -54,6 +57,32 @@ def test_a_worker_waits_for_the_tick_and_the_tick_waits_little_for_a_worker():
     Pacer(clock, 0.001, sleep=sleep).run(lambda now: inside.append(sys.getswitchinterval()), duration=0.005)
     assert inside == pytest.approx([TICK_SLICE] * 5) and between == pytest.approx([GIL_SLICE] * len(between))
     assert len(between) >= 5 and sys.getswitchinterval() == before  # restored when the loop ends
+
+
+def test_the_pacer_does_its_housekeeping_every_so_often_after_a_tick(monkeypatch):
+    monkeypatch.setattr(emulate, "HOUSEKEEPING_EVERY", 0.003)  # 1 s in use; 3 ticks here
+    clock, pacer = _simulated_pacer()
+    chores = []
+    pacer.run(lambda now: None, duration=0.0105, housekeeping=lambda: chores.append(clock.now()))
+    assert chores == pytest.approx([0.003, 0.006, 0.009])  # right after that tick, before its sleep
+
+
+def test_quiet_gc_collects_only_when_asked_and_restores_the_collector():
+    assert gc.isenabled()
+    with quiet_gc() as collect:
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        cycle = []
+        cycle.append(cycle)
+        alive = weakref.ref(_Node(cycle))
+        assert alive() is not None  # a cycle stays while nobody collects
+        collect()
+        assert alive() is None
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+class _Node:
+    def __init__(self, other):
+        self.me, self.other = self, other
 
 
 def test_the_pacer_stops_when_told():

@@ -98,7 +98,7 @@ def main(args: argparse.Namespace) -> int:
 def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None) -> int:
     from controller.bench import dump_bench
     from harness.atomic import write_atomic
-    from harness.emulate import EmulatedDvrk, Pacer, interrupt_on_sigterm
+    from harness.emulate import EmulatedDvrk, Pacer, interrupt_on_sigterm, quiet_gc
 
     dvrk = EmulatedDvrk(ports, hand=args.hand, seed=args.seed, note=lambda text: print(text, flush=True), live=live)
     try:
@@ -122,8 +122,8 @@ def _serve(args: argparse.Namespace, ports: EmulatePorts, live: LiveView | None)
     print(f"bench file: {bench_file}\nin another terminal:  ciac-harness controller --bench {bench_file}", flush=True)
     pacer = Pacer(dvrk.clock)
     try:
-        with interrupt_on_sigterm():
-            pacer.run(dvrk.step, duration=args.duration)
+        with interrupt_on_sigterm(), quiet_gc() as collect:
+            pacer.run(dvrk.step, duration=args.duration, housekeeping=collect)
     except KeyboardInterrupt:
         print("interrupted")
     finally:
@@ -139,7 +139,7 @@ def _serve_suture(args: argparse.Namespace, ports: EmulatePorts, live: LiveView 
     """`--scenario`: the suture world served until the operator finishes (or --duration, Ctrl-C)."""
     from controller.recognition.model import ModelFileError, read_header  # torch: only for the suture
     from harness.atomic import write_atomic
-    from harness.emulate import Pacer, interrupt_on_sigterm
+    from harness.emulate import Pacer, interrupt_on_sigterm, quiet_gc
     from harness.emulate_bench import suture_bench_text
     from harness.emulate_suture import TimelineFile, WallClockSuture
     from harness.scenarios import load_scenario
@@ -186,8 +186,8 @@ def _serve_suture(args: argparse.Namespace, ports: EmulatePorts, live: LiveView 
         if timeline is not None:
             print(f"ground-truth surgeme timeline: {timeline_file}")
         print(f"in another terminal:  ciac-harness controller --bench {args.ports_file or 'FILE'}", flush=True)
-        with interrupt_on_sigterm():
-            pacer.run(suture.step, duration=args.duration, stop=suture.done)
+        with interrupt_on_sigterm(), quiet_gc() as collect:
+            pacer.run(suture.step, duration=args.duration, stop=suture.done, housekeeping=collect)
     except KeyboardInterrupt:
         print("interrupted")
     finally:
