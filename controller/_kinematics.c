@@ -9,6 +9,10 @@
  * from firmware_io.psm_limits at import (the client, the firmware and this solver must
  * agree on one copy). Compiled with -ffp-contract=off: no fused multiply-adds, so every
  * machine rounds the same way.
+ *
+ * `rotation_vector_between` is the tool's rotation between two measured poses, which the
+ * recogniser's features take at 20 Hz per PSM (controller.tool_motion): scipy's
+ * Rotation.from_matrix(...).as_rotvec() spent about 0.2 ms a call on its checks.
  */
 #include "_doubles.h"
 #include <math.h>
@@ -40,6 +44,7 @@ typedef struct {
     Numpy np;
     PyObject *shape_pose;  /* (4, 4) */
     PyObject *shape_q;     /* (6,) */
+    PyObject *shape_vec3;  /* (3,) */
     PyObject *names;       /* JOINT_NAMES */
     double limits[N_JOINTS][2];
 } State;
@@ -218,6 +223,73 @@ static PyObject *check_limits(PyObject *module, PyObject *q_obj) {
     Py_RETURN_NONE;
 }
 
+/* The rotation vector (unit axis times angle, rad) of M = R1 R0^T, R0 and R1 the rotations of two
+ * poses: what turns pose 0 into pose 1, in the base frame. M to a unit quaternion by Markley's
+ * method, then the canonical (w >= 0) rotation vector with a series for small angles: the steps
+ * of scipy's from_matrix(M).as_rotvec() for an orthonormal M (they agree to about 1e-15 rad; the
+ * products are summed in another order). NaN when M is not a rotation: its Gram matrix off the
+ * identity by more than scipy's tolerance (1e-12 + 1e-5 |I|), a determinant <= 0, or a value not
+ * finite; the recogniser refuses a non-finite sample. */
+static void rotation_vector(const double R1[4][4], const double R0[4][4], double out[3]) {
+    double M[3][3];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) M[i][j] = R1[i][0] * R0[j][0] + R1[i][1] * R0[j][1] + R1[i][2] * R0[j][2];
+    int valid = 1;
+    for (int i = 0; i < 3 && valid; i++)
+        for (int j = 0; j < 3 && valid; j++) {
+            double g = M[i][0] * M[j][0] + M[i][1] * M[j][1] + M[i][2] * M[j][2], eye = i == j ? 1.0 : 0.0;
+            valid = isfinite(g) && fabs(g - eye) <= 1e-12 + 1e-5 * fabs(eye);
+        }
+    double det = M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0])
+                 + M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
+    if (!valid || !(det > 0.0)) {
+        out[0] = out[1] = out[2] = NAN;
+        return;
+    }
+    double trace = M[0][0] + M[1][1] + M[2][2], decision[4] = {M[0][0], M[1][1], M[2][2], trace}, q[4];
+    int choice = 0;
+    for (int c = 1; c < 4; c++)
+        if (decision[c] > decision[choice]) choice = c;
+    if (choice < 3) {
+        int i = choice, j = (i + 1) % 3, k = (j + 1) % 3;
+        q[i] = 1.0 - trace + 2.0 * M[i][i];
+        q[j] = M[j][i] + M[i][j];
+        q[k] = M[k][i] + M[i][k];
+        q[3] = M[k][j] - M[j][k];
+    } else {
+        q[0] = M[2][1] - M[1][2];
+        q[1] = M[0][2] - M[2][0];
+        q[2] = M[1][0] - M[0][1];
+        q[3] = 1.0 + trace;
+    }
+    double norm = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    double sign = q[3] / norm < 0.0 ? -1.0 : 1.0;
+    for (int c = 0; c < 4; c++) q[c] = sign * (q[c] / norm);
+    double angle = 2.0 * atan2(sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), q[3]);
+    double scale = angle <= 1e-3 ? 2.0 + angle * angle / 12.0 + 7.0 * angle * angle * angle * angle / 2880.0
+                                 : angle / sin(angle / 2.0);
+    for (int c = 0; c < 3; c++) out[c] = scale * q[c];
+}
+
+static PyObject *rotation_vector_between(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    State *st = state_of(module);
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "rotation_vector_between(T1, T0)");
+        return NULL;
+    }
+    double T1[4][4], T0[4][4], out[3];
+    for (int a = 0; a < 2; a++) {
+        int shaped = read_doubles(&st->np, args[a], 4, 4, a == 0 ? &T1[0][0] : &T0[0][0]);
+        if (shaped < 0) return NULL;
+        if (shaped == 1) {
+            PyErr_SetString(PyExc_ValueError, "rotation_vector_between needs two 4x4 poses");
+            return NULL;
+        }
+    }
+    rotation_vector(T1, T0, out);
+    return new_array(&st->np, st->shape_vec3, out, 3);
+}
+
 static PyMethodDef methods[] = {
     {"forward", (PyCFunction)forward, METH_O,
      "forward(q) -> 4x4 float64 array: the tool-tip pose in the PSM base (RCM) frame for six joint values."},
@@ -228,6 +300,9 @@ static PyMethodDef methods[] = {
      "that needs a joint outside its limits."},
     {"check_limits", (PyCFunction)check_limits, METH_O,
      "check_limits(q): raise KinematicsError naming the first of the six joints outside its limits."},
+    {"rotation_vector_between", (PyCFunction)(void (*)(void))rotation_vector_between, METH_FASTCALL,
+     "rotation_vector_between(T1, T0) -> (3,) float64 array: the rotation vector (rad) of R1 R0^T for two\n"
+     "4x4 poses, as scipy's Rotation.from_matrix(R1 @ R0.T).as_rotvec(); NaN if R1 R0^T is not a rotation."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -273,7 +348,8 @@ static int read_limits(State *st) {
 static int exec_module(PyObject *module) {
     State *st = state_of(module);
     if (numpy_load(&st->np) < 0) return -1;
-    if ((st->shape_pose = Py_BuildValue("(ii)", 4, 4)) == NULL || (st->shape_q = Py_BuildValue("(i)", N_JOINTS)) == NULL)
+    if ((st->shape_pose = Py_BuildValue("(ii)", 4, 4)) == NULL || (st->shape_q = Py_BuildValue("(i)", N_JOINTS)) == NULL
+        || (st->shape_vec3 = Py_BuildValue("(i)", 3)) == NULL)
         return -1;
     if (read_limits(st) < 0) return -1;
     st->error = PyErr_NewExceptionWithDoc(
@@ -296,6 +372,7 @@ static int traverse(PyObject *module, visitproc visit, void *arg) {
     Py_VISIT(st->names);
     Py_VISIT(st->shape_pose);
     Py_VISIT(st->shape_q);
+    Py_VISIT(st->shape_vec3);
     return 0;
 }
 
@@ -305,6 +382,7 @@ static int clear(PyObject *module) {
     numpy_clear(&st->np);
     Py_CLEAR(st->shape_pose);
     Py_CLEAR(st->shape_q);
+    Py_CLEAR(st->shape_vec3);
     Py_CLEAR(st->names);
     return 0;
 }

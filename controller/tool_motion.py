@@ -9,7 +9,8 @@ approximates at that rate.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+from controller._kinematics import rotation_vector_between
 
 
 class ToolMotion:
@@ -27,7 +28,7 @@ class ToolMotion:
             t0, T0 = self._last
             dt = now - t0
             self.linear_velocity = (T_tool[:3, 3] - T0[:3, 3]) / dt
-            self.angular_velocity = Rotation.from_matrix(T_tool[:3, :3] @ T0[:3, :3].T).as_rotvec() / dt
+            self.angular_velocity = rotation_vector_between(T_tool, T0) / dt
         self.gripper_angle = float(jaw)
         self._last = (now, np.array(T_tool, dtype=float))
         return self

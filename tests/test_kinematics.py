@@ -130,3 +130,36 @@ def test_check_limits_names_the_first_joint_outside_the_shared_limits():
     q[5] = math.nan
     with pytest.raises(KinematicsError, match="outer_wrist_yaw = nan"):
         check_limits(q)
+
+
+def test_the_rotation_between_two_poses_is_scipys_rotation_vector():
+    from scipy.spatial.transform import Rotation
+
+    from controller._kinematics import rotation_vector_between
+
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for k in range(3000):  # small turns (the series), large ones, near half a turn, every Markley branch
+        step = (rng.normal(size=3) * 1e-4, rng.normal(size=3), None)[k % 3]
+        if step is None:
+            axis = rng.normal(size=3)
+            step = axis / np.linalg.norm(axis) * (math.pi - 1e-6)
+        T0, T1 = np.eye(4), np.eye(4)
+        T0[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T1[:3, :3] = Rotation.from_rotvec(step).as_matrix() @ T0[:3, :3]
+        T1[:3, 3] = rng.normal(size=3)  # translations play no part
+        got = rotation_vector_between(T1, T0)
+        worst = max(worst, float(np.abs(got - Rotation.from_matrix(T1[:3, :3] @ T0[:3, :3].T).as_rotvec()).max()))
+    assert worst < 1e-13
+
+
+def test_what_is_not_a_rotation_gives_nan_which_the_recogniser_refuses():
+    from controller._kinematics import rotation_vector_between
+
+    stretched, mirrored, broken = np.eye(4), np.diag([-1.0, 1.0, 1.0, 1.0]), np.eye(4)
+    stretched[0, 0] = 1.01
+    broken[1, 2] = np.inf
+    for T in (stretched, mirrored, broken):
+        assert np.isnan(rotation_vector_between(T, np.eye(4))).all()
+    with pytest.raises(ValueError, match="4x4"):
+        rotation_vector_between(np.eye(3), np.eye(4))
