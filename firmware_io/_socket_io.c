@@ -11,11 +11,14 @@
  *
  * recv_now(fd, size) -> bytes | None   None: nothing queued now; b"": the peer closed
  * send_now(fd, data) -> int            bytes the kernel took (0: its buffer is full now)
- * Both retry EINTR and raise OSError (errno) for anything else (ECONNRESET, EPIPE, EBADF).
+ * queued(fd) -> int                    bytes the kernel holds for fd, unread (FIONREAD): the
+ *                                      lock-step rig's check that loopback delivered a frame
+ * They retry EINTR and raise OSError (errno) for anything else (ECONNRESET, EPIPE, EBADF).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <errno.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <sys/types.h>
 
@@ -64,9 +67,23 @@ static PyObject *send_now(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(sent);
 }
 
+static PyObject *queued(PyObject *self, PyObject *fd_obj) {
+    long fd = PyLong_AsLong(fd_obj);
+    if (fd == -1 && PyErr_Occurred())
+        return NULL;
+    int count = 0, result;
+    do {
+        result = ioctl((int)fd, FIONREAD, &count);
+    } while (result < 0 && errno == EINTR);
+    if (result < 0)
+        return PyErr_SetFromErrno(PyExc_OSError);
+    return PyLong_FromLong(count);
+}
+
 static PyMethodDef methods[] = {
     {"recv_now", recv_now, METH_VARARGS, "recv_now(fd, size) -> bytes | None: one MSG_DONTWAIT recv, GIL held"},
     {"send_now", send_now, METH_VARARGS, "send_now(fd, data) -> int: one MSG_DONTWAIT send, GIL held"},
+    {"queued", queued, METH_O, "queued(fd) -> int: bytes the kernel holds for fd, unread (FIONREAD)"},
     {NULL, NULL, 0, NULL},
 };
 

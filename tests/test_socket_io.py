@@ -3,7 +3,7 @@ import socket
 
 import pytest
 
-from firmware_io._socket_io import recv_now, send_now
+from firmware_io._socket_io import queued, recv_now, send_now
 from firmware_io.socket_io import SendQueue, read_available
 
 
@@ -24,6 +24,17 @@ def test_recv_now_says_nothing_queued_data_and_close_apart(pair):
     assert recv_now(a.fileno(), 4) == b"0123" and recv_now(a.fileno(), 100) == b"456789"
     b.close()
     assert recv_now(a.fileno(), 100) == b""
+
+
+def test_queued_counts_what_waits_unread(pair):
+    a, b = pair
+    assert queued(a.fileno()) == 0
+    b.sendall(b"12345")
+    assert queued(a.fileno()) == 5
+    recv_now(a.fileno(), 2)
+    assert queued(a.fileno()) == 3
+    with pytest.raises(OSError):
+        queued(-1)
 
 
 def test_bad_descriptors_and_sizes_raise(pair):

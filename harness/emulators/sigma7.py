@@ -11,20 +11,18 @@ only wall-clock code here: it serves `ciac-harness emulate` dry runs from its ow
 """
 from __future__ import annotations
 
-import array
 import collections
 import dataclasses
-import fcntl
 import select
 import socket
 import struct
-import termios
 import threading
 import time
 from typing import Callable
 
 import numpy as np
 
+from firmware_io._socket_io import queued
 from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import (
     HELLO_SIZE,
@@ -287,17 +285,10 @@ class EmulatedSigma7Server:
             self._listener = None
 
 
-def _kernel_pending(fd: int) -> int:
-    """Bytes the kernel holds for `fd` that nobody has read yet (FIONREAD)."""
-    count = array.array("i", [0])
-    fcntl.ioctl(fd, termios.FIONREAD, count)
-    return count[0]
-
-
 def _wait_delivered(fd: int, written: int, read_so_far: Callable[[], int], timeout: float) -> None:
     # A transport safety net, not scenario time: the outcome never depends on this deadline.
     deadline = time.monotonic() + timeout
-    while fd >= 0 and read_so_far() + _kernel_pending(fd) < written:
+    while fd >= 0 and read_so_far() + queued(fd) < written:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
             raise TimeoutError(f"loopback did not deliver {written - read_so_far()} bytes "

@@ -28,6 +28,8 @@ from harness.operators.skill import TREMOR_AXES
 
 _ZERO = np.zeros(3)
 _ZERO.flags.writeable = False
+#: the buttons of a present hand, without and with the orientation pedal (built once: flag arithmetic costs microseconds)
+_PRESENT, _PRESENT_ORIENTING = Buttons.PRESENCE, Buttons.PRESENCE | Buttons.ORIENTATION
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,7 @@ class Hand:
             angle = w * ratio * now + phase + p
             tremor.append(amplitude * math.sin(angle))
             tremor_rate.append(amplitude * w * ratio * math.cos(angle))
-        buttons = Buttons.PRESENCE | (Buttons.ORIENTATION if self.pedal else Buttons(0))
+        buttons = _PRESENT_ORIENTING if self.pedal else _PRESENT
         if self._leaks:
             position = position + self._leaked(now)
             velocity = velocity + sum(f * m.at(now)[1] for m, f, _ in self._leaks)
