@@ -83,7 +83,6 @@ class WallClockSuture:
         self.camera_model = endoscope_model(scenario.endoscope)
         self.camera = CameraProcess(scenario, seed, ports.camera)
         self._frame_period = 1.0 / scenario.endoscope.camera.rate_hz
-        self._rcm = {arm: scene.T_world_psm(arm)[:3, 3].copy() for arm in PAIRS}
         self._view: View | None = None
         self._throw = 1
         self._ticks = 0
@@ -177,8 +176,7 @@ class WallClockSuture:
 
     def _poses(self) -> ScenePoses:
         psms = self.dvrk.psms
-        return ScenePoses(self.scenario.scene.T_world_task, psms[1].tool_pose_world(), psms[2].tool_pose_world(),
-                          self._rcm[1], self._rcm[2])
+        return ScenePoses.of_tools(self.scenario.scene, psms[1].tool_pose_world(), psms[2].tool_pose_world())
 
     def timeline(self) -> dict:
         """The operator's ground-truth surgemes: each change (scenario time, surgeme, throw),

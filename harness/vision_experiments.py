@@ -103,8 +103,7 @@ class _Bed:
         self.world.close()
 
     def poses(self) -> ScenePoses:
-        return ScenePoses(self.scene.T_world_task, self.psms[1].tool_pose_world(), self.psms[2].tool_pose_world(),
-                          self.scene.T_world_psm(1)[:3, 3], self.scene.T_world_psm(2)[:3, 3])
+        return ScenePoses.of_tools(self.scene, self.psms[1].tool_pose_world(), self.psms[2].tool_pose_world())
 
     def random_joints(self) -> np.ndarray:
         return view_joints(self.rng, self.scene)

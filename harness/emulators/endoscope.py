@@ -72,10 +72,16 @@ class ScenePoses:
     rcm2: np.ndarray
 
     @classmethod
+    def of_tools(cls, scene: Scene, T_world_tool1: np.ndarray, T_world_tool2: np.ndarray) -> "ScenePoses":
+        """Both tool tips' poses (pybullet's ground truth) with the scene's task frame and remote centres."""
+        return cls(scene.T_world_task, T_world_tool1, T_world_tool2, scene.T_world_psm(1)[:3, 3],
+                   scene.T_world_psm(2)[:3, 3])
+
+    @classmethod
     def from_joints(cls, scene: Scene, q1: np.ndarray, q2: np.ndarray) -> "ScenePoses":
         """Poses from true joint values through the kinematics (tests and offline tools)."""
-        B1, B2 = scene.T_world_psm(1), scene.T_world_psm(2)
-        return cls(scene.T_world_task, B1 @ kinematics.forward(q1), B2 @ kinematics.forward(q2), B1[:3, 3], B2[:3, 3])
+        return cls.of_tools(scene, scene.T_world_psm(1) @ kinematics.forward(q1),
+                            scene.T_world_psm(2) @ kinematics.forward(q2))
 
 
 @dataclass(frozen=True)

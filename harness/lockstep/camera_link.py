@@ -98,8 +98,7 @@ class LockstepCamera:
         """Render the frame due at `now` (if any) and deliver what the latency lets through."""
         if self.endoscope.due(now):
             rig = self.rig
-            poses = ScenePoses(self.scene.T_world_task, rig.T_world_tip(1), rig.T_world_tip(2),
-                               self.scene.T_world_psm(1)[:3, 3], self.scene.T_world_psm(2)[:3, 3])
+            poses = ScenePoses.of_tools(self.scene, rig.T_world_tip(1), rig.T_world_tip(2))
             if self.worker is None:
                 rendered = self.endoscope.capture(now, poses, self.occluders)
                 if rendered.frame is not None:
