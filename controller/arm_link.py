@@ -55,9 +55,7 @@ class ArmLink:
     tracking: TrackingMonitor = field(default_factory=TrackingMonitor)
     budget: LinkBudget = field(default_factory=LinkBudget)
     sample: object = None  # the master sample judged last
-    sample_ok: bool = False
-    present: bool = False  # of the sample judged last, if it is ok
-    clutch: bool = False
+    sample_ok: bool = False  # (its presence, clutch and validity are in `health`)
     # (master position and rotation bytes, gripper angle; the command they led to) of the last
     # unassisted servo that ended every event episode: the same sample again asks for exactly
     # that command (a still hand), so the controller repeats it without solving the IK again

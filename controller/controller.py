@@ -233,29 +233,30 @@ class Controller:
         self.events.append(ControllerEvent(now, arm, kind, detail))
 
     def _judge_sample(self, now: float, link: ArmLink, state_m) -> None:
-        """Check a new master sample once, and time it against the link budget."""
+        """Check a new master sample once, note what the supervisor reads of it, and time it
+        against the link budget (the master's age is this tick's health snapshot)."""
+        h = link.health
         link.sample = state_m
         link.sample_ok = ok = state_m is not None and sample_ok(state_m)
         buttons = int(state_m.buttons) if ok else 0  # a plain int: enum flag arithmetic costs microseconds
-        link.present, link.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
+        h.present, h.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
+        h.master_valid = ok or state_m is None
         if state_m is None:
             return
-        if not link.sample_ok:
+        if not ok:
             self._event(now, link.arm, "refused", "master sample non-finite or its rotation not orthonormal")
             return
         budget = link.budget
-        if budget.sample(now - link.master.age(), state_m.timestamp):
+        if budget.sample(now - h.master.age, state_m.timestamp):
             self._report(now, link.arm, "link_ok" if budget.ok else "link_budget", budget.reason)
 
     def _update_arm(self, now: float, period: float, link: ArmLink) -> None:
         psm, master, h, supervisor = link.psm, link.master, link.health, link.supervisor
+        h.master, h.psm = master.health(), psm.health()
         state_m = master.latest
         if state_m is not link.sample:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
-        h.master, h.psm = master.health(), psm.health()
-        h.master_valid = usable or state_m is None
-        h.present, h.clutch = link.present, link.clutch
         h.homed = link.command is not None
         if supervisor.state is _S.ALIGNING and usable and h.homed:
             h.alignment = alignment_angle(self._wanted(link), state_m.rotation)
@@ -320,8 +321,7 @@ class Controller:
         """Take fresh measured joints as the setpoint to hold; FAULT if they are not valid."""
         if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # no joint state since the arm enabled yet (the supervisor times this out)
-        js = link.psm.measured_js()
-        values = [*js.position.tolist(), float(js.jaw)]
+        values = list(link.psm.measured_jp())
         problem = limit_violation(values[:6], values[6])
         if problem is not None:
             link.supervisor.fault(now, "bad_feedback", f"PSM{link.arm} measured {problem[1]}")
@@ -332,8 +332,7 @@ class Controller:
     def _check_tracking(self, now: float, link: ArmLink) -> None:
         if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # the supervisor faults missing feedback on its own
-        measured = link.psm.measured_js().position.tolist()
-        problem = link.tracking.check(now, link.command.values, measured)
+        problem = link.tracking.check(now, link.command.values, link.psm.measured_jp())  # the jaw is not read
         if problem is not None:
             link.supervisor.fault(now, "tracking_error", f"PSM{link.arm} {problem}")
 

@@ -95,10 +95,6 @@ class SupervisorState(enum.Enum):
     FAULT = "FAULT"
 
 
-#: states in which the arm is powered and supervised (heartbeat, feedback, PSM state)
-POWERED = frozenset({SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED, SupervisorState.HOLD})
-
-
 @dataclass(frozen=True)
 class SafetyEvent:
     time: float
@@ -178,6 +174,9 @@ class ArmSupervisor:
         """New bus errors since the last tick; notes new rejects and refused sends."""
         rejects, psm = h.master.integrity_rejects, h.psm
         bus, sends = psm.bus_errors, psm.send_errors
+        if rejects == self._seen_rejects and bus == self._seen_bus and sends == self._seen_sends and not self._rebase:
+            self._send_error_streak = 0  # nothing new: the usual tick
+            return 0
         if self._rebase:
             self._seen_rejects, self._seen_bus, self._seen_sends, self._rebase = rejects, bus, sends, False
         # a reconnect restarts the decoder's counters: a smaller count is all new
@@ -198,7 +197,7 @@ class ArmSupervisor:
             return "bus_error", f"PSM{arm} bus reported {new_bus} error frame(s)"
         if self._send_error_streak >= self.send_error_ticks:
             return "bus_off", f"PSM{arm} bus refused sends on {self._send_error_streak} ticks in a row (bus-off)"
-        if self.state not in POWERED:
+        if self.state is SupervisorState.DISABLED:  # not powered (FAULT never gets here): HOMING..HOLD below
             return None
         if psm.heartbeat_age > self.heartbeat_timeout:
             return "heartbeat_lost", f"PSM{arm} heartbeat missing for {psm.heartbeat_age * 1e3:.0f} ms"

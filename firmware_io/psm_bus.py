@@ -102,6 +102,8 @@ class PsmJoints(Protocol):
 
     def measured_js(self) -> JointState: ...
 
+    def measured_jp(self) -> tuple[float, ...]: ...
+
     def measured_cp(self) -> Pose: ...
 
     def servo_jp(self, q: np.ndarray, jaw: float) -> None: ...
@@ -190,17 +192,25 @@ class PsmClient:
         return self._clock.now() - self._state_time
 
     def health(self) -> PsmHealth:
-        """State, fault, ages and error counts, refreshed in place (read in this order)."""
+        """State, fault, ages and error counts, refreshed in place; both ages from one clock
+        reading (the same instant)."""
         h, fault = self._health, self.fault
         h.robot_state = self._robot_state
         if fault is None:
             h.fault_code, h.fault_time = None, -math.inf
         else:
             h.fault_code, h.fault_time = fault.code, fault.timestamp
-        h.heartbeat_age = self.heartbeat_age()
-        h.state_age = self.state_age()
+        now = self._clock.now()
+        h.heartbeat_age, h.state_age = now - self._heartbeat_time, now - self._state_time
         h.bus_errors, h.send_errors = self.bus_errors, self.send_errors
         return h
+
+    def measured_jp(self) -> tuple[float, ...]:
+        """The latest measured joint positions as plain floats, the six joints then the jaw
+        (the STATE frame's own tuple: no arrays built); PsmNotReady before the first STATE."""
+        if self._state is None:
+            raise PsmNotReady(f"PSM{self.arm}: no joint state received yet")
+        return self._state.position
 
     def measured_js(self) -> JointState:
         """The latest measured (encoder) joint state; PsmNotReady before the first STATE."""

@@ -118,9 +118,15 @@ ORDERING_REJECTS = ("duplicate_sequence", "old_sequence", "stale_timestamp")
 
 
 def integrity_rejects(rejected: Counter[str]) -> int:
-    """The rejects in a decoder's `rejected` that mean a broken stream (not the ordering ones)."""
+    """The rejects in a decoder's `rejected` that mean a broken stream (not the ordering ones).
+
+    `get`, not `rejected[reason]`: a Counter's missing key goes through a Python-level
+    `__missing__`, and this runs every tick per master."""
+    if not rejected:
+        return 0
     duplicate, old, stale = ORDERING_REJECTS
-    return rejected.total() - rejected[duplicate] - rejected[old] - rejected[stale]
+    get = rejected.get
+    return rejected.total() - get(duplicate, 0) - get(old, 0) - get(stale, 0)
 
 
 @dataclass(slots=True)

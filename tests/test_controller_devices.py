@@ -43,7 +43,7 @@ class Recording:
 
 def test_the_protocols_declare_what_the_lab_clients_and_the_fakes_have():
     assert members(HapticDevice) == {"latest", "poll", "age", "health", "stale", "send_force"}
-    assert members(PsmJoints) == {"robot_state", "poll", "health", "heartbeat_age", "measured_js",
+    assert members(PsmJoints) == {"robot_state", "poll", "health", "heartbeat_age", "measured_js", "measured_jp",
                                   "measured_cp", "servo_jp", "enable", "disable"}
     clock = SimulatedClock()
     bus = can.Bus(interface="virtual", channel="device-contract", fd=True)
@@ -81,8 +81,8 @@ def test_the_controller_reads_of_its_devices_only_what_the_protocols_declare():
             states.append(bed.controller.state(ARM))
         assert SupervisorState.ENABLED in states and states[-1] is SupervisorState.FAULT
         assert bed.psms[ARM].commands[-1][1] == "DISABLE"
-        assert {"poll", "latest", "age", "health"} <= master.read <= members(HapticDevice), master.read
-        assert {"poll", "health", "measured_js", "servo_jp", "enable", "disable"} \
+        assert {"poll", "latest", "health"} <= master.read <= members(HapticDevice), master.read
+        assert {"poll", "health", "measured_jp", "servo_jp", "enable", "disable"} \
             <= psm.read <= members(PsmJoints), psm.read
     finally:
         bed.close()

@@ -113,8 +113,11 @@ class FakePsm:
         h.bus_errors, h.send_errors = self.bus_errors, self.send_errors
         return h
 
+    def measured_jp(self) -> tuple[float, ...]:
+        return tuple(q + o for q, o in zip(self.q, self.offset))
+
     def measured_js(self) -> JointState:
-        m = [q + o for q, o in zip(self.q, self.offset)]
+        m = self.measured_jp()
         return JointState(np.array(m[:6]), np.zeros(6), m[6], 0.0, self._state_time)
 
     def measured_cp(self) -> Pose:

@@ -111,6 +111,8 @@ def test_client_before_any_frame(pair):
     with pytest.raises(PsmNotReady):
         client.measured_js()
     with pytest.raises(PsmNotReady):
+        client.measured_jp()
+    with pytest.raises(PsmNotReady):
         client.setpoint_js()
     with pytest.raises(PsmNotReady, match="kinematics"):
         client.measured_cp()
@@ -128,9 +130,13 @@ def test_client_takes_state_and_heartbeat_with_the_injected_time(pair):
     np.testing.assert_array_equal(js.position, f32(position)[:6])
     np.testing.assert_array_equal(js.velocity, f32(velocity)[:6])
     assert (js.jaw, js.jaw_velocity, js.timestamp) == (f32(position)[6], 7.0, 0.25)
+    jp = client.measured_jp()  # the same numbers as plain floats, jaw last
+    assert all(type(v) is float for v in jp) and list(jp) == [*js.position.tolist(), js.jaw]
     assert client.robot_state == "ENABLED"
     clock.advance(0.004)
     assert client.heartbeat_age() == pytest.approx(0.004) and client.state_age() == pytest.approx(0.004)
+    h = client.health()  # both ages at one instant
+    assert (h.heartbeat_age, h.state_age) == (client.heartbeat_age(), client.state_age())
 
 
 def test_client_counts_stale_sequences_frozen_heartbeats_error_frames_and_foreign_commands(pair):
