@@ -35,7 +35,7 @@ from controller.alignment import aligned_master_rotation, alignment_angle
 from controller.arm_link import ArmCommand, ArmLink, sample_ok
 from controller.link_budget import CameraWatch
 from controller.loop_timing import LoopTiming
-from controller.safety import SafetyEvent, SupervisorState
+from controller.safety import ALIGNING, DISABLED, ENABLED, FAULT, HOMING, SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
 from controller.tool_motion import ToolMotion
 from controller.vision import MarkerTracker, Refusal, VisionResult
@@ -53,7 +53,6 @@ if TYPE_CHECKING:  # torch loads only where a recogniser is really used
 
 #: seconds between ENABLE requests while an arm still reports DISABLED
 ENABLE_RETRY = 0.1
-_S = SupervisorState
 _CAMERA_FAULTS = (Refusal.FROZEN, Refusal.STALE)
 _PRESENCE, _CLUTCH = Buttons.PRESENCE.value, Buttons.CLUTCH.value
 
@@ -258,20 +257,20 @@ class Controller:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
         h.homed = link.command is not None
-        if supervisor.state is _S.ALIGNING and usable and h.homed:
+        if supervisor.state is ALIGNING and usable and h.homed:
             h.alignment = alignment_angle(self._wanted(link), state_m.rotation)
         else:
             h.alignment = math.inf
         state = supervisor.evaluate(now, h)
-        if state is _S.DISABLED:
+        if state is DISABLED:
             self._request_enable(now, link)
             return
-        if state is _S.HOMING and link.command is None:
+        if state is HOMING and link.command is None:
             self._home(now, link)
-        if state is not _S.FAULT and link.command is not None:
+        if state is not FAULT and link.command is not None:
             self._check_tracking(now, link)
             state = supervisor.state
-        if state is _S.FAULT:
+        if state is FAULT:
             self._stop(link)
             return
         if link.command is None:
@@ -279,7 +278,7 @@ class Controller:
         assist = self.assistance.get(link.arm)
         camera = self._camera
         autonomy = link.budget.ok and (camera is None or camera.watch.ok)
-        if state is not _S.ENABLED or not usable:
+        if state is not ENABLED or not usable:
             if link.mapping.engaged:
                 link.mapping.disengage()
             if assist is not None and usable:  # its confidence keeps following the camera
@@ -396,7 +395,7 @@ class Controller:
     def reset(self, arm: int, now: float) -> None:
         """Acknowledge a FAULT of `arm`: DISABLED again, so the arm re-enables and re-homes."""
         link = self.links[arm]
-        if link.supervisor.state is not _S.FAULT:
+        if link.supervisor.state is not FAULT:
             return
         link.supervisor.reset(now)
         link.command, link.enable_sent_at, link.disable_sent = None, None, False

@@ -95,6 +95,14 @@ class SupervisorState(enum.Enum):
     FAULT = "FAULT"
 
 
+# The members as module names for the tick: on Python 3.11 `SupervisorState.X` goes through
+# EnumType.__getattr__ (a Python call per read), and the supervisor reads them every tick.
+DISABLED, HOMING, ALIGNING, ENABLED, HOLD, FAULT = (
+    SupervisorState.DISABLED, SupervisorState.HOMING, SupervisorState.ALIGNING, SupervisorState.ENABLED,
+    SupervisorState.HOLD, SupervisorState.FAULT,
+)
+
+
 @dataclass(frozen=True)
 class SafetyEvent:
     time: float
@@ -145,7 +153,7 @@ class ArmSupervisor:
         self.watchdog, self.heartbeat_timeout, self.state_timeout = watchdog, heartbeat_timeout, state_timeout
         self.align_tolerance = align_tolerance
         self.reject_limit, self.reject_window, self.send_error_ticks = reject_limit, reject_window, send_error_ticks
-        self.state = SupervisorState.DISABLED
+        self.state = DISABLED
         self.events: list[SafetyEvent] = []
         self._rebase = False  # counters start from zero: anything counted before the first tick is new
         self._acknowledged = -math.inf  # FAULT frames received up to the last reset are acknowledged
@@ -160,12 +168,12 @@ class ArmSupervisor:
 
     def fault(self, now: float, kind: str, reason: str) -> None:
         """Latch FAULT; only `reset` leaves it."""
-        self._go(now, SupervisorState.FAULT, kind, reason)
+        self._go(now, FAULT, kind, reason)
 
     def reset(self, now: float) -> None:
         """The operator's explicit acknowledgement of a fault: back to DISABLED, counters rebased,
         the FAULT frames received so far acknowledged."""
-        self._go(now, SupervisorState.DISABLED, "reset", "reset by operator")
+        self._go(now, DISABLED, "reset", "reset by operator")
         self._rebase, self._acknowledged = True, now
         self._rejects.clear()
         self._send_error_streak = 0
@@ -197,7 +205,7 @@ class ArmSupervisor:
             return "bus_error", f"PSM{arm} bus reported {new_bus} error frame(s)"
         if self._send_error_streak >= self.send_error_ticks:
             return "bus_off", f"PSM{arm} bus refused sends on {self._send_error_streak} ticks in a row (bus-off)"
-        if self.state is SupervisorState.DISABLED:  # not powered (FAULT never gets here): HOMING..HOLD below
+        if self.state is DISABLED:  # not powered (FAULT never gets here): HOMING..HOLD below
             return None
         if psm.heartbeat_age > self.heartbeat_timeout:
             return "heartbeat_lost", f"PSM{arm} heartbeat missing for {psm.heartbeat_age * 1e3:.0f} ms"
@@ -213,33 +221,33 @@ class ArmSupervisor:
         """The state for this tick, after the transitions of the module docstring."""
         new_bus = self._counts(now, h)
         state = self.state
-        if state is SupervisorState.FAULT:
+        if state is FAULT:
             return state
         problem = self._fault_reason(h, new_bus)
         if problem is not None:
             self.fault(now, *problem)
-        elif state is SupervisorState.DISABLED:
+        elif state is DISABLED:
             if h.psm.robot_state == "ENABLED" and h.psm.heartbeat_age <= self.heartbeat_timeout:
-                self._go(now, SupervisorState.HOMING, "arm_enabled", "arm enabled")
-        elif state is SupervisorState.HOMING:
+                self._go(now, HOMING, "arm_enabled", "arm enabled")
+        elif state is HOMING:
             if h.homed:
-                self._go(now, SupervisorState.ALIGNING, "homed", "holding the measured joints")
-        elif (age := h.master.age) > self.watchdog and (age != math.inf or state is not SupervisorState.ALIGNING):
-            self._go(now, SupervisorState.HOLD, "master_silent", f"master stream silent for {age * 1e3:.0f} ms")
+                self._go(now, ALIGNING, "homed", "holding the measured joints")
+        elif (age := h.master.age) > self.watchdog and (age != math.inf or state is not ALIGNING):
+            self._go(now, HOLD, "master_silent", f"master stream silent for {age * 1e3:.0f} ms")
         elif not h.master_valid:
-            self._go(now, SupervisorState.HOLD, "master_invalid", "master sample non-finite or not a rotation")
+            self._go(now, HOLD, "master_invalid", "master sample non-finite or not a rotation")
         elif len(self._rejects) == self.reject_limit and now - self._rejects[0] <= self.reject_window:
-            self._go(now, SupervisorState.HOLD, "master_rejects", f"master decoder rejected {self.reject_limit} "
+            self._go(now, HOLD, "master_rejects", f"master decoder rejected {self.reject_limit} "
                      f"frames within {(now - self._rejects[0]) * 1e3:.0f} ms")
-        elif state is SupervisorState.HOLD:
+        elif state is HOLD:
             if not self._rejects or now - self._rejects[-1] > self.reject_window:
-                self._go(now, SupervisorState.ALIGNING, "master_back", "master stream fresh again")
-        elif state is SupervisorState.ENABLED:
+                self._go(now, ALIGNING, "master_back", "master stream fresh again")
+        elif state is ENABLED:
             if h.clutch:
-                self._go(now, SupervisorState.ALIGNING, "clutch", "clutch pressed")
+                self._go(now, ALIGNING, "clutch", "clutch pressed")
             elif not h.present:
-                self._go(now, SupervisorState.ALIGNING, "absent", "operator absent")
+                self._go(now, ALIGNING, "absent", "operator absent")
         elif h.present and not h.clutch and h.alignment <= self.align_tolerance:
-            self._go(now, SupervisorState.ENABLED, "engaged",
+            self._go(now, ENABLED, "engaged",
                      f"teleoperation engaged, master {math.degrees(h.alignment):.1f} deg from the tool")
         return self.state
