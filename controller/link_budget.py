@@ -58,7 +58,10 @@ class LinkBudget:
         if self._floor == math.inf:
             self._floor = delay
         else:
-            self._floor = min(delay, self._floor + self.floor_rise * max(0.0, received_at - self._last))
+            # min and max spelled out: the builtins cost as much again, on every sample
+            elapsed = received_at - self._last
+            risen = self._floor + self.floor_rise * (elapsed if elapsed > 0.0 else 0.0)
+            self._floor = risen if risen < delay else delay
         self._last = received_at
         self.latency, self.jitter = delay, delay - self._floor
         if not delay <= self.max_latency:  # also a NaN

@@ -38,7 +38,8 @@ class RateLimiter:
 
     def bound(self, period: float) -> float:
         """The dt the step bound is computed with for a tick of `period` s."""
-        return min(max(period, 0.0), self.max_dt)
+        dt = 0.0 if 0.0 > period else period  # min(max(period, 0.0), max_dt), spelled out: once a tick
+        return self.max_dt if self.max_dt < dt else dt
 
     def limit(self, previous: list[float], wanted: list[float], period: float) -> tuple[list[float], int | None]:
         """(command, joint of the largest clipped excess or None): `wanted` (6 joints + jaw)

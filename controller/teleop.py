@@ -67,4 +67,6 @@ class TeleopMapping:
     @staticmethod
     def jaw(gripper_angle: float) -> float:
         """The PSM jaw angle for a master gripper angle, within the jaw limits."""
-        return min(max(float(gripper_angle), JAW_LIMITS[0]), JAW_LIMITS[1])
+        angle, (low, high) = float(gripper_angle), JAW_LIMITS  # min(max(...)) spelled out: once a tick
+        angle = low if low > angle else angle
+        return high if high < angle else angle

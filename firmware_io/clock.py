@@ -36,9 +36,10 @@ class SimulatedClock:
 
     def __init__(self, start: float = 0.0) -> None:
         self._ns = round(start * 1e9)
+        self._now = self._ns / 1e9  # kept: the tick reads the clock a dozen times between advances
 
     def now(self) -> float:
-        return self._ns / 1e9
+        return self._now
 
     @property
     def now_ns(self) -> int:
@@ -50,4 +51,5 @@ class SimulatedClock:
         if step <= 0:
             raise ValueError(f"simulated time only moves forward; got period {period!r} s")
         self._ns += step
-        return self.now()
+        self._now = self._ns / 1e9
+        return self._now

@@ -257,7 +257,7 @@ class Sigma7Client:
     def health(self) -> MasterHealth:
         """The age of the latest state and the decoder's integrity rejects, refreshed in place."""
         h = self._health
-        h.age = self.age()
+        h.age = math.inf if self.latest is None else self.clock.now() - self.received_at  # age(), once a tick
         h.integrity_rejects = integrity_rejects(self.decoder.rejected)
         return h
 
