@@ -41,12 +41,12 @@ static PyObject *state_cls, *force_cls, *button_values; /* bound by sigma7_frame
 static double orthonormal_tol = -1.0;
 
 /* numpy, hmac and collections callables, cached at module init */
-static PyObject *np_array, *np_frombuffer, *f8_dtype, *counter_cls, *hmac_digest, *str_sha256;
-static PyObject *slices[6], *shape33, *shape3, *int18, *int6;
+static PyObject *np_array, *f8_dtype, *counter_cls, *hmac_digest, *str_sha256;
+static PyObject *rotation_rows, *shape33, *shape3, *shape63, *shape23, *np_ndarray;
 /* interned names */
 static PyObject *s_position, *s_rotation, *s_linear_velocity, *s_angular_velocity, *s_gripper_angle,
     *s_gripper_velocity, *s_buttons, *s_sequence, *s_timestamp, *s_force, *s_torque, *s_gripper_force,
-    *s_reshape, *s_shape, *s_hash_x;
+    *s_shape, *s_hash_x;
 
 /* reject reasons, the strings firmware_io.sigma7_frames.REJECT_REASONS lists */
 enum {
@@ -815,26 +815,22 @@ static int count(Decoder *self, int reason) {
     return put(self->rejected, key, value);
 }
 
-static PyObject *view(PyObject *array, int k) {
-    return PyObject_GetItem(array, slices[k]);
-}
-
+/* One read-only (rows, 3) array over the bytes (numpy.ndarray(shape, dtype, buffer)), whose
+ * rows are the vectors and rows 1-3 the rotation: views only, no reshape (a frame a ms). */
 static int put_arrays(PyObject *dict, int kind, PyObject *raw) {
-    PyObject *args[3] = {raw, f8_dtype, kind == TYPE_STATE ? int18 : int6};
-    PyObject *array = PyObject_Vectorcall(np_frombuffer, args, 3, NULL); /* read-only: views bytes */
+    PyObject *args = PyTuple_Pack(3, kind == TYPE_STATE ? shape63 : shape23, f8_dtype, raw);
+    PyObject *array = args ? PyObject_Call(np_ndarray, args, NULL) : NULL;
+    Py_XDECREF(args);
     if (array == NULL)
         return -1;
     int rc;
-    if (kind == TYPE_STATE) {
-        PyObject *flat = view(array, 1);
-        PyObject *rotation = flat ? PyObject_CallMethodOneArg(flat, s_reshape, shape33) : NULL;
-        Py_XDECREF(flat);
-        rc = put(dict, s_position, view(array, 0)) < 0 || put(dict, s_rotation, rotation) < 0
-             || put(dict, s_linear_velocity, view(array, 2)) < 0
-             || put(dict, s_angular_velocity, view(array, 3)) < 0;
-    } else {
-        rc = put(dict, s_force, view(array, 4)) < 0 || put(dict, s_torque, view(array, 5)) < 0;
-    }
+    if (kind == TYPE_STATE)
+        rc = put(dict, s_position, PySequence_GetItem(array, 0)) < 0
+             || put(dict, s_rotation, PyObject_GetItem(array, rotation_rows)) < 0
+             || put(dict, s_linear_velocity, PySequence_GetItem(array, 4)) < 0
+             || put(dict, s_angular_velocity, PySequence_GetItem(array, 5)) < 0;
+    else
+        rc = put(dict, s_force, PySequence_GetItem(array, 0)) < 0 || put(dict, s_torque, PySequence_GetItem(array, 1)) < 0;
     Py_DECREF(array);
     return rc ? -1 : 0;
 }
@@ -1177,14 +1173,11 @@ PyMODINIT_FUNC PyInit__sigma7_wire(void) {
     crc_init();
     if (PyType_Ready(&DecoderType) < 0)
         return NULL;
-    static const int bounds[6][2] = {{0, 3}, {3, 12}, {12, 15}, {15, 18}, {0, 3}, {3, 6}};
-    for (int k = 0; k < 6; k++) {
-        PyObject *lo = PyLong_FromLong(bounds[k][0]), *hi = PyLong_FromLong(bounds[k][1]);
-        slices[k] = lo && hi ? PySlice_New(lo, hi, NULL) : NULL;
-        Py_XDECREF(lo); Py_XDECREF(hi);
-        if (slices[k] == NULL)
-            return NULL;
-    }
+    PyObject *lo = PyLong_FromLong(1), *hi = PyLong_FromLong(4);
+    rotation_rows = lo && hi ? PySlice_New(lo, hi, NULL) : NULL;
+    Py_XDECREF(lo); Py_XDECREF(hi);
+    if (rotation_rows == NULL)
+        return NULL;
     for (int k = 0; k < N_REASONS; k++)
         if (intern(&reasons[k], reason_names[k]) < 0)
             return NULL;
@@ -1194,21 +1187,21 @@ PyMODINIT_FUNC PyInit__sigma7_wire(void) {
         || intern(&s_buttons, "buttons") < 0 || intern(&s_sequence, "sequence") < 0
         || intern(&s_timestamp, "timestamp") < 0 || intern(&s_force, "force") < 0
         || intern(&s_torque, "torque") < 0 || intern(&s_gripper_force, "gripper_force") < 0
-        || intern(&s_reshape, "reshape") < 0 || intern(&s_shape, "shape") < 0
+        || intern(&s_shape, "shape") < 0
         || intern(&s_hash_x, "#x") < 0 || intern(&str_sha256, "sha256") < 0)
         return NULL;
     shape33 = Py_BuildValue("(ii)", 3, 3);
     shape3 = Py_BuildValue("(i)", 3);
-    int18 = PyLong_FromLong(18);
-    int6 = PyLong_FromLong(6);
+    shape63 = Py_BuildValue("(ii)", 6, 3);
+    shape23 = Py_BuildValue("(ii)", 2, 3);
     np_array = attr_of("numpy", "array");
-    np_frombuffer = attr_of("numpy", "frombuffer");
+    np_ndarray = attr_of("numpy", "ndarray");
     PyObject *dtype = attr_of("numpy", "dtype");
     f8_dtype = dtype ? PyObject_CallFunction(dtype, "s", "<f8") : NULL;
     Py_XDECREF(dtype);
     counter_cls = attr_of("collections", "Counter");
     hmac_digest = attr_of("hmac", "digest");
-    if (!shape33 || !shape3 || !int18 || !int6 || !np_array || !np_frombuffer || !f8_dtype || !counter_cls
+    if (!shape33 || !shape3 || !shape63 || !shape23 || !np_array || !np_ndarray || !f8_dtype || !counter_cls
         || !hmac_digest)
         return NULL;
     PyObject *m = PyModule_Create(&module_def);
