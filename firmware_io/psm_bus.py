@@ -119,6 +119,7 @@ class PsmClient:
     def __init__(self, bus: can.BusABC, arm: int, clock: Clock, kinematics: Kinematics | None = None) -> None:
         self._bus = bus
         self._codec = PsmCodec(arm)
+        self._decode = self._codec.decode
         self._setpoint_message = self._codec.setpoint_message
         self._clock = clock
         self._kinematics = kinematics
@@ -144,7 +145,7 @@ class PsmClient:
     def poll(self) -> None:
         """Drain every frame pending on the bus and update the state; never blocks or raises."""
         try:
-            drain(self._bus, self._codec.decode, self._on_frame, self._clock.now(), self)
+            drain(self._bus, self._decode, self._on_frame, self._clock.now(), self)
         except (can.CanError, OSError):
             # a broken link (e.g. socketcand's TCP connection): count it; the heartbeat
             # stops arriving, so the supervisor faults the arm on its own timeout
