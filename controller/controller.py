@@ -35,7 +35,7 @@ from controller.alignment import aligned_master_rotation, alignment_angle
 from controller.arm_link import ArmCommand, ArmLink, sample_ok
 from controller.link_budget import CameraWatch
 from controller.loop_timing import LoopTiming
-from controller.safety import SafetyEvent, SupervisorState
+from controller.safety import ALIGNING, DISABLED, ENABLED, FAULT, HOMING, SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
 from controller.tool_motion import ToolMotion
 from controller.vision import MarkerTracker, Refusal, VisionResult
@@ -53,7 +53,6 @@ if TYPE_CHECKING:  # torch loads only where a recogniser is really used
 
 #: seconds between ENABLE requests while an arm still reports DISABLED
 ENABLE_RETRY = 0.1
-_S = SupervisorState
 _CAMERA_FAULTS = (Refusal.FROZEN, Refusal.STALE)
 _PRESENCE, _CLUTCH = Buttons.PRESENCE.value, Buttons.CLUTCH.value
 
@@ -233,44 +232,45 @@ class Controller:
         self.events.append(ControllerEvent(now, arm, kind, detail))
 
     def _judge_sample(self, now: float, link: ArmLink, state_m) -> None:
-        """Check a new master sample once, and time it against the link budget."""
+        """Check a new master sample once, note what the supervisor reads of it, and time it
+        against the link budget (the master's age is this tick's health snapshot)."""
+        h = link.health
         link.sample = state_m
         link.sample_ok = ok = state_m is not None and sample_ok(state_m)
         buttons = int(state_m.buttons) if ok else 0  # a plain int: enum flag arithmetic costs microseconds
-        link.present, link.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
+        h.present, h.clutch = bool(buttons & _PRESENCE), bool(buttons & _CLUTCH)
+        h.master_valid = ok or state_m is None
         if state_m is None:
             return
-        if not link.sample_ok:
+        if not ok:
             self._event(now, link.arm, "refused", "master sample non-finite or its rotation not orthonormal")
             return
         budget = link.budget
-        if budget.sample(now - link.master.age(), state_m.timestamp):
+        if budget.sample(now - h.master.age, state_m.timestamp):
             self._report(now, link.arm, "link_ok" if budget.ok else "link_budget", budget.reason)
 
     def _update_arm(self, now: float, period: float, link: ArmLink) -> None:
         psm, master, h, supervisor = link.psm, link.master, link.health, link.supervisor
+        h.master, h.psm = master.health(), psm.health()
         state_m = master.latest
         if state_m is not link.sample:
             self._judge_sample(now, link, state_m)
         usable = link.sample_ok
-        h.master, h.psm = master.health(), psm.health()
-        h.master_valid = usable or state_m is None
-        h.present, h.clutch = link.present, link.clutch
         h.homed = link.command is not None
-        if supervisor.state is _S.ALIGNING and usable and h.homed:
+        if supervisor.state is ALIGNING and usable and h.homed:
             h.alignment = alignment_angle(self._wanted(link), state_m.rotation)
         else:
             h.alignment = math.inf
         state = supervisor.evaluate(now, h)
-        if state is _S.DISABLED:
+        if state is DISABLED:
             self._request_enable(now, link)
             return
-        if state is _S.HOMING and link.command is None:
+        if state is HOMING and link.command is None:
             self._home(now, link)
-        if state is not _S.FAULT and link.command is not None:
+        if state is not FAULT and link.command is not None:
             self._check_tracking(now, link)
             state = supervisor.state
-        if state is _S.FAULT:
+        if state is FAULT:
             self._stop(link)
             return
         if link.command is None:
@@ -278,7 +278,7 @@ class Controller:
         assist = self.assistance.get(link.arm)
         camera = self._camera
         autonomy = link.budget.ok and (camera is None or camera.watch.ok)
-        if state is not _S.ENABLED or not usable:
+        if state is not ENABLED or not usable:
             if link.mapping.engaged:
                 link.mapping.disengage()
             if assist is not None and usable:  # its confidence keeps following the camera
@@ -320,8 +320,7 @@ class Controller:
         """Take fresh measured joints as the setpoint to hold; FAULT if they are not valid."""
         if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # no joint state since the arm enabled yet (the supervisor times this out)
-        js = link.psm.measured_js()
-        values = [*js.position.tolist(), float(js.jaw)]
+        values = list(link.psm.measured_jp())
         problem = limit_violation(values[:6], values[6])
         if problem is not None:
             link.supervisor.fault(now, "bad_feedback", f"PSM{link.arm} measured {problem[1]}")
@@ -332,8 +331,7 @@ class Controller:
     def _check_tracking(self, now: float, link: ArmLink) -> None:
         if link.health.psm.state_age > link.supervisor.state_timeout:  # this tick's snapshot
             return  # the supervisor faults missing feedback on its own
-        measured = link.psm.measured_js().position.tolist()
-        problem = link.tracking.check(now, link.command.values, measured)
+        problem = link.tracking.check(now, link.command.values, link.psm.measured_jp())  # the jaw is not read
         if problem is not None:
             link.supervisor.fault(now, "tracking_error", f"PSM{link.arm} {problem}")
 
@@ -397,7 +395,7 @@ class Controller:
     def reset(self, arm: int, now: float) -> None:
         """Acknowledge a FAULT of `arm`: DISABLED again, so the arm re-enables and re-homes."""
         link = self.links[arm]
-        if link.supervisor.state is not _S.FAULT:
+        if link.supervisor.state is not FAULT:
             return
         link.supervisor.reset(now)
         link.command, link.enable_sent_at, link.disable_sent = None, None, False

@@ -51,9 +51,15 @@ ORDERING_REJECTS = ("duplicate_sequence", "old_sequence", "stale_timestamp")
 
 
 def integrity_rejects(rejected: Counter[str]) -> int:
-    """The rejects in a decoder's `rejected` that mean a broken stream (not the ordering ones)."""
+    """The rejects in a decoder's `rejected` that mean a broken stream (not the ordering ones).
+
+    `get`, not `rejected[reason]`: a Counter's missing key goes through a Python-level
+    `__missing__`, and this runs every tick per master."""
+    if not rejected:
+        return 0
     duplicate, old, stale = ORDERING_REJECTS
-    return rejected.total() - rejected[duplicate] - rejected[old] - rejected[stale]
+    get = rejected.get
+    return rejected.total() - get(duplicate, 0) - get(old, 0) - get(stale, 0)
 
 
 @dataclass(slots=True)
@@ -184,7 +190,7 @@ class Sigma7Client:
     def health(self) -> MasterHealth:
         """The age of the latest state and the decoder's integrity rejects, refreshed in place."""
         h = self._health
-        h.age = self.age()
+        h.age = math.inf if self.latest is None else self.clock.now() - self.received_at  # age(), once a tick
         h.integrity_rejects = integrity_rejects(self.decoder.rejected)
         return h
 
