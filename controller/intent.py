@@ -21,15 +21,25 @@ documents the one C-IAC makes and why (x, xdot: the operator's hand, i.e. the de
 mapped into the task frame; u_h: the force on the master handle, minus any rendered
 master-slave coupling force, zero when none is rendered).
 
-Two implementations of the same filter: `backend="filterpy"` (the reference, about 15 us a
-step) and `backend="scalar"`, the same equations written out per axis in plain floats
-(the model is decoupled per axis, so the 6-state filter is three independent 2-state
-ones; the tests hold the two to 1e-9 m of each other). `update` is called once per
-control period `dt`.
+Two implementations of the same filter: `backend="filterpy"` (the reference) and
+`backend="scalar"`, the same equations written out per axis in plain floats (the model is
+decoupled per axis, so the 6-state filter is three independent 2-state ones; the tests hold
+the two to 1e-9 m of each other). `update` (or `step`, for inputs the caller has already
+checked) is called once per control period `dt`.
+
+The model is linear and time-invariant, so the covariance P and the gain K do not depend
+on the readings: from a reset they converge, and within about 50 ticks (150 for r = 1e-6)
+they stop changing bit for bit. From the tick after the posterior P came out equal to the
+one before, the filterpy backend steps with filterpy's own steady-state pair
+(`predict_steadystate`, `update_steadystate`), which apply the same x = F x and
+x = x + K (z - H x) with that same K and skip recomputing P, S, its inverse and K (about
+3/4 of a full step's cost). The states are the full filter's bit for bit
+(tests/test_intent.py steps a plain KalmanFilter alongside); a reset returns to full steps.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -97,14 +107,17 @@ class IntentEstimator:
             kf.Q = np.kron(np.eye(3), self._q2)
             kf.R = np.eye(3) * self.r
             self._kf = kf
+            self._z = np.empty((3, 1))  # the reading handed to filterpy, filled in place
         self.reset(np.zeros(3))
 
     def measurement(self, u_h: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> np.ndarray:
         """The target the interaction model reads off one tick: x + (u_h + L2 xdot) / L1."""
         return np.array(self._reading(_vec3("u_h", u_h), _vec3("x", x), _vec3("xdot", xdot)))
 
-    def _reading(self, u_h: list[float], x: list[float], xdot: list[float]) -> list[float]:
-        return [x[i] + (u_h[i] + self._l2[i] * xdot[i]) / self._l1[i] for i in range(3)]
+    def _reading(self, u_h: Sequence[float], x: Sequence[float], xdot: Sequence[float]) -> list[float]:
+        l1, l2 = self._l1, self._l2
+        return [x[0] + (u_h[0] + l2[0] * xdot[0]) / l1[0], x[1] + (u_h[1] + l2[1] * xdot[1]) / l1[1],
+                x[2] + (u_h[2] + l2[2] * xdot[2]) / l1[2]]
 
     def reset(self, x: np.ndarray) -> None:
         """Start over believing the target is at x and still (covariance p0 * I)."""
@@ -113,6 +126,7 @@ class IntentEstimator:
             self._kf.x = np.zeros((6, 1))
             self._kf.x[0::2, 0] = x
             self._kf.P = np.eye(6) * self.p0
+            self._steady = False
         else:
             self._tau = x
             self._rate = [0.0, 0.0, 0.0]
@@ -124,14 +138,33 @@ class IntentEstimator:
         Non-finite inputs are refused with ValueError (the filter is left unchanged):
         the caller decides what to command instead.
         """
-        z = self._reading(_vec3("u_h", u_h), _vec3("x", x), _vec3("xdot", xdot))
-        if self._kf is not None:
-            self._kf.predict()
-            self._kf.update(np.array(z).reshape(3, 1))
-            return self.estimate
-        self._scalar_step(z)
+        return np.array(self.step(_vec3("u_h", u_h), _vec3("x", x), _vec3("xdot", xdot)))
+
+    def step(self, u_h: Sequence[float], x: Sequence[float], xdot: Sequence[float]) -> list[float]:
+        """`update` for inputs the caller has already checked (three finite floats each), as floats.
+
+        The C-IAC tick validates its inputs once; converting them again here cost more than
+        the scalar filter itself.
+        """
+        z = self._reading(u_h, x, xdot)
         lead = self.lead
-        return np.array([self._tau[i] + lead * self._rate[i] for i in range(3)])
+        kf = self._kf
+        if kf is None:
+            self._scalar_step(z)
+            tau, rate = self._tau, self._rate
+            return [tau[0] + lead * rate[0], tau[1] + lead * rate[1], tau[2] + lead * rate[2]]
+        column = self._z
+        column[0, 0], column[1, 0], column[2, 0] = z
+        if self._steady:
+            kf.predict_steadystate()
+            kf.update_steadystate(column)
+        else:
+            before = kf.P  # filterpy rebinds P to new arrays, so this stays the last posterior
+            kf.predict()
+            kf.update(column)
+            self._steady = bool(np.array_equal(kf.P, before))
+        s = kf.x.ravel().tolist()  # tau_x, rate_x, tau_y, rate_y, tau_z, rate_z
+        return [s[0] + lead * s[1], s[2] + lead * s[3], s[4] + lead * s[5]]
 
     def _scalar_step(self, z: list[float]) -> None:
         dt, r = self.dt, self.r
@@ -148,6 +181,11 @@ class IntentEstimator:
             self._tau[i] = tau + k1 * innovation
             self._rate[i] += k2 * innovation
             self._p[i] = [(1.0 - k1) * p11, (1.0 - k1) * p12, p22 - k2 * p12]
+
+    @property
+    def steady(self) -> bool:
+        """True once the filterpy backend steps with its converged gain (always False for scalar)."""
+        return self._kf is not None and self._steady
 
     @property
     def target(self) -> np.ndarray:

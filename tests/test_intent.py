@@ -31,6 +31,34 @@ def test_scalar_form_equals_filterpy() -> None:
     assert np.allclose(a.rate, b.rate, atol=1e-9) and np.allclose(a.target, b.target, atol=1e-12)
 
 
+def test_filterpy_backend_equals_full_filterpy_steps_bit_for_bit() -> None:
+    """The steady-state steps (after P stops changing) give the plain filter's states exactly,
+    through resets, which return to full steps."""
+    rng = np.random.default_rng(5)
+    L1, L2, dt, q, r, lead = np.array([100.0, 80.0, 120.0]), np.array([15.0, 5.0, 0.0]), 1e-3, 2.0, 1e-8, 0.05
+    est = IntentEstimator(L1, L2, dt, q, r, lead=lead)
+    plain = KalmanFilter(dim_x=6, dim_z=3)
+    plain.F, plain.H = est._kf.F.copy(), est._kf.H.copy()
+    plain.Q, plain.R = est._kf.Q.copy(), est._kf.R.copy()
+    steady_ticks = 0
+    for episode in range(3):
+        start = rng.normal(size=3) * 0.01
+        est.reset(start)
+        plain.x, plain.P = np.zeros((6, 1)), np.eye(6) * est.p0
+        plain.x[0::2, 0] = start
+        assert not est.steady
+        for _ in range(400 + 300 * episode):
+            u, x, v = rng.normal(size=3), rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.1
+            got = est.step(u.tolist(), x.tolist(), v.tolist()) if episode % 2 else est.update(u, x, v).tolist()
+            plain.predict()
+            plain.update((x + (u + L2 * v) / L1).reshape(3, 1))
+            assert np.array_equal(est._kf.x, plain.x)
+            assert got == (plain.x[0::2, 0] + lead * plain.x[1::2, 0]).tolist()
+            steady_ticks += est.steady
+        assert est.steady  # converged within each episode
+    assert steady_ticks > 1000
+
+
 def test_measurement_inverts_the_interaction_model() -> None:
     L1, L2 = np.array([100.0, 50.0, 200.0]), np.array([10.0, 0.0, 20.0])
     est = IntentEstimator(L1, L2, 1e-3, 1.0, 1e-8)
