@@ -1,5 +1,6 @@
 /* The arithmetic of one servo step (controller._servo_math): the teleoperation target,
- * the joint step bound and the tracking check.
+ * the joint step bound and the tracking check; and C-IAC's per-tick 3-vector leaves (the
+ * input check, the workspace clip and the slew, controller.ciac).
  *
  * Each is the only implementation of its formula; the Python classes that own the state
  * and the decisions (controller.teleop.TeleopMapping, controller.rate_limit.RateLimiter,
@@ -120,6 +121,108 @@ static PyObject *first_excess(PyObject *module, PyObject *const *args, Py_ssize_
     Py_RETURN_NONE;
 }
 
+/* The three values of a float64 array of shape (3,), or of anything numpy.asarray(obj, float)
+ * makes one; 1 if it has another shape, -1 on an error (asarray's own, e.g. a ragged list). */
+static int read_exact3(Numpy *np, PyObject *obj, double *out) {
+    if (PyList_CheckExact(obj) && PyList_GET_SIZE(obj) == 3 && PyFloat_CheckExact(PyList_GET_ITEM(obj, 0))
+        && PyFloat_CheckExact(PyList_GET_ITEM(obj, 1)) && PyFloat_CheckExact(PyList_GET_ITEM(obj, 2))) {
+        for (int i = 0; i < 3; i++) out[i] = PyFloat_AS_DOUBLE(PyList_GET_ITEM(obj, i));
+        return 0;
+    }
+    PyObject *array = NULL;
+    for (int attempt = 0; attempt < 2; attempt++) {
+        PyObject *source = attempt == 0 ? obj : array;
+        Py_buffer view;
+        if (PyObject_CheckBuffer(source) && PyObject_GetBuffer(source, &view, PyBUF_RECORDS_RO) == 0) {
+            if (is_float64(&view)) {
+                int shaped = view.ndim == 1 && view.shape[0] == 3;
+                for (int i = 0; shaped && i < 3; i++)
+                    memcpy(&out[i], (const char *)view.buf + i * view.strides[0], sizeof(double));
+                PyBuffer_Release(&view);
+                Py_XDECREF(array);
+                return shaped ? 0 : 1;
+            }
+            PyBuffer_Release(&view);
+        }
+        PyErr_Clear();
+        if (attempt == 0 && (array = PyObject_CallFunctionObjArgs(np->asarray, obj, (PyObject *)&PyFloat_Type, NULL))
+                                == NULL)
+            return -1;
+    }
+    Py_XDECREF(array);
+    return 1;
+}
+
+static PyObject *list3(const double *v) {
+    PyObject *out = PyList_New(3);
+    for (Py_ssize_t i = 0; out != NULL && i < 3; i++) {
+        PyObject *item = PyFloat_FromDouble(v[i]);
+        if (item == NULL) Py_CLEAR(out);
+        else PyList_SET_ITEM(out, i, item);
+    }
+    return out;
+}
+
+/* Exactly three numbers of a sequence into out; 0, or -1 with ValueError `what` (or the
+ * conversion's TypeError). */
+static int read_three(PyObject *obj, double *out, const char *what) {
+    PyObject *seq = PySequence_Fast(obj, what);
+    if (seq == NULL) return -1;
+    if (PySequence_Fast_GET_SIZE(seq) != 3) {
+        Py_DECREF(seq);
+        PyErr_SetString(PyExc_ValueError, what);
+        return -1;
+    }
+    Py_ssize_t n = read_floats(seq, out, 3);
+    Py_DECREF(seq);
+    return n < 0 ? -1 : 0;
+}
+
+/* finite3(value) -> [x, y, z] or None (value None, not of shape (3,), or not finite). */
+static PyObject *finite3(PyObject *module, PyObject *value) {
+    double v[3];
+    if (value == Py_None) Py_RETURN_NONE;
+    int shaped = read_exact3(&state_of(module)->np, value, v);
+    if (shaped < 0) return NULL;
+    if (shaped == 1 || !isfinite(v[0]) || !isfinite(v[1]) || !isfinite(v[2])) Py_RETURN_NONE;
+    return list3(v);
+}
+
+/* clip3(x, lo, hi) -> [min(max(x[i], lo[i]), hi[i]) for i in 0..2], as Python's min and max
+ * choose (a NaN stays NaN). */
+static PyObject *clip3(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    double x[3], lo[3], hi[3], out[3];
+    if (check_nargs(nargs, 3, "clip3(x, lo, hi)") < 0) return NULL;
+    double *values[3] = {x, lo, hi};
+    for (int k = 0; k < 3; k++)
+        if (read_three(args[k], values[k], "clip3 needs three 3-vectors") < 0) return NULL;
+    for (int i = 0; i < 3; i++) {
+        double v = lo[i] > x[i] ? lo[i] : x[i];
+        out[i] = hi[i] < v ? hi[i] : v;
+    }
+    return list3(out);
+}
+
+/* toward3(current, goal, step) -> [min(max(goal[i], current[i] - step), current[i] + step)]:
+ * each goal value limited to within step of the current one, as Python's min and max choose. */
+static PyObject *toward3(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    double current[3], goal[3], out[3];
+    if (check_nargs(nargs, 3, "toward3(current, goal, step)") < 0) return NULL;
+    if (read_three(args[0], current, "toward3 needs two 3-vectors") < 0
+        || read_three(args[1], goal, "toward3 needs two 3-vectors") < 0)
+        return NULL;
+    double step = PyFloat_AsDouble(args[2]);
+    if (step == -1.0 && PyErr_Occurred()) return NULL;
+    for (int i = 0; i < 3; i++) {
+        double lo = current[i] - step, hi = current[i] + step;
+        double v = lo > goal[i] ? lo : goal[i];
+        out[i] = hi < v ? hi : v;
+    }
+    return list3(out);
+}
+
 static PyMethodDef methods[] = {
     {"teleop_target", (PyCFunction)(void (*)(void))teleop_target, METH_FASTCALL,
      "teleop_target(offset, gain, A, tail, position, rotation) -> 4x4 float64 array:\n"
@@ -131,6 +234,14 @@ static PyMethodDef methods[] = {
     {"first_excess", (PyCFunction)(void (*)(void))first_excess, METH_FASTCALL,
      "first_excess(setpoint, measured, tolerance) -> (joint, error) or None: the first joint whose\n"
      "|setpoint - measured| is not within its tolerance (NaN included)."},
+    {"finite3", (PyCFunction)finite3, METH_O,
+     "finite3(value) -> [x, y, z] or None: a 3-vector's values as floats, None if value is None, not of\n"
+     "shape (3,) once numpy.asarray(value, float) has it, or not finite (C-IAC's input check)."},
+    {"clip3", (PyCFunction)(void (*)(void))clip3, METH_FASTCALL,
+     "clip3(x, lo, hi) -> [min(max(x[i], lo[i]), hi[i]) for i in range(3)] as floats (a NaN stays NaN)."},
+    {"toward3", (PyCFunction)(void (*)(void))toward3, METH_FASTCALL,
+     "toward3(current, goal, step) -> [min(max(goal[i], current[i] - step), current[i] + step) for i in range(3)]:\n"
+     "each goal value at most `step` from the current one (C-IAC's slew of its mask and tau_r)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -159,7 +270,7 @@ static PyModuleDef_Slot slots[] = {{Py_mod_exec, exec_module}, {0, NULL}};
 
 static struct PyModuleDef module_def = {
     PyModuleDef_HEAD_INIT, "controller._servo_math",
-    "The arithmetic of one servo step: teleoperation target, joint step bound, tracking check.", sizeof(State),
+    "The arithmetic of one servo step: teleoperation target, joint step bound, tracking check; C-IAC's 3-vector leaves.", sizeof(State),
     methods, slots, traverse, clear, free_module,
 };
 

@@ -82,6 +82,7 @@ from controller.paradigms import (
     pull_hold,
     robot_target,
 )
+from controller._servo_math import clip3, finite3, toward3
 from controller.surgeme import Surgeme
 from controller.throws import ThrowSequence
 
@@ -147,20 +148,6 @@ class CiacOutput:
     record: dict[str, Any] = field(repr=False)
 
 
-def _finite3(value: np.ndarray | None) -> list[float] | None:
-    """value as three floats, or None if absent, misshapen or not finite.
-
-    The tick works on plain floats: numpy calls on 3-vectors cost microseconds each.
-    """
-    if value is None:
-        return None
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,):
-        return None
-    values = arr.tolist()
-    return values if all(map(math.isfinite, values)) else None
-
-
 class CiacBlender:
     """The C-IAC target of PSM1, one `step` per control tick (see the module docstring)."""
 
@@ -181,7 +168,7 @@ class CiacBlender:
 
     def reset(self, now: float, x_tool: np.ndarray) -> None:
         """Start (or restart) at the tool position: hold there, throw 1, confidence reset."""
-        x = _finite3(x_tool)
+        x = finite3(x_tool)
         if x is None or not math.isfinite(now):
             raise ValueError(f"reset needs a finite time and tool position, got {now!r}, {x_tool!r}")
         self._last_now = float(now)
@@ -199,8 +186,7 @@ class CiacBlender:
 
     def _clip(self, x: list[float]) -> list[float]:
         """x clipped into the workspace box."""
-        lo, hi = self._lo, self._hi
-        return [min(max(x[i], lo[i]), hi[i]) for i in range(3)]
+        return clip3(x, self._lo, self._hi)
 
     def step(
         self,
@@ -236,8 +222,8 @@ class CiacBlender:
         lam = self.confidence.value_at(now)
         self.throws.update(now, surgeme)
         paradigm = self.throws.paradigm
-        cmd, vel, tool = _finite3(x_cmd), _finite3(xdot_cmd), _finite3(x_tool)
-        force = [0.0, 0.0, 0.0] if u_h is None else _finite3(u_h)
+        cmd, vel, tool = finite3(x_cmd), finite3(xdot_cmd), finite3(x_tool)
+        force = [0.0, 0.0, 0.0] if u_h is None else finite3(u_h)
         live = link_ok and not clutch
         tau_h = tau_r = share = None
         weight = [0.0, 0.0, 0.0]
@@ -254,7 +240,7 @@ class CiacBlender:
                 self.estimator.reset(cmd)
                 self._restart_filter = False
                 self._offset = [0.0, 0.0, 0.0]
-            raw = self.estimator.update(force, cmd, vel).tolist()
+            raw = self.estimator.step(force, cmd, vel)
             tau_h = self._clip(raw)
             if tau_h != raw:
                 flags.append("tau_h_clipped")
@@ -263,14 +249,17 @@ class CiacBlender:
             elif paradigm != Surgeme.PULL:
                 self._hold = None
             goal, mask = robot_target(paradigm, tau_h, self.throws.j, self.geometry, self._hold)
-            previous_mask = list(self._mask)
-            self._slew(mask, self._clip(list(goal)), elapsed)
-            tau_r = self._tau_r
-            weight = [lam * m for m in self._mask]
+            before = self._mask  # _slew makes new lists of the mask and tau_r
+            self._slew(mask, self._clip(goal), elapsed)
+            tau_r, after = self._tau_r, self._mask
+            weight = [lam * after[0], lam * after[1], lam * after[2]]
             if self.config.reindex_on_handback:
-                self._reindex(tau_r, tau_h, [lam * m for m in previous_mask], weight)
-            share = self._clip([tau_h[i] + self._offset[i] for i in range(3)])
-            self._target = self._clip([blend_axis(tau_r[i], share[i], weight[i]) for i in range(3)])
+                self._reindex(tau_r, tau_h, [lam * before[0], lam * before[1], lam * before[2]], weight)
+            o = self._offset
+            share = self._clip([tau_h[0] + o[0], tau_h[1] + o[1], tau_h[2] + o[2]])
+            w = weight
+            self._target = self._clip([blend_axis(tau_r[0], share[0], w[0]), blend_axis(tau_r[1], share[1], w[1]),
+                                       blend_axis(tau_r[2], share[2], w[2])])
         orientation = self._orient(R_cmd, live, orientation_pedal and paradigm in ALIGNING, elapsed, flags)
         record = self._record(now, lam, weight, tau_r, tau_h, share, surgeme, paradigm, force, orientation, flags)
         return CiacOutput(np.array(self._target), orientation, record)
@@ -291,16 +280,20 @@ class CiacBlender:
 
         With `reindex_on_handback`, tau_r stays where it is on an axis being handed back
         (its mask falling): the paradigm's tau_r there is only tau_h, and following it
-        would move the target as much as the fall of the mask would."""
+        would move the target as much as the fall of the mask would. Both become new lists
+        (the record holds the old ones)."""
         slew = self.config.mask_slew
         m_step = math.inf if slew == 0 else elapsed / slew
         r_step = self.config.robot_speed * elapsed
         freeze = self.config.reindex_on_handback
-        for i in range(3):
-            m, r = self._mask[i], self._tau_r[i]
-            self._mask[i] = min(max(mask[i], m - m_step), m + m_step)
-            if not (freeze and mask[i] < m):
-                self._tau_r[i] = min(max(goal[i], r - r_step), r + r_step)
+        old_mask, old_r = self._mask, self._tau_r
+        self._mask = toward3(old_mask, mask, m_step)
+        tau_r = toward3(old_r, goal, r_step)
+        if freeze:
+            for i in range(3):
+                if mask[i] < old_mask[i]:
+                    tau_r[i] = old_r[i]
+        self._tau_r = tau_r
 
     def _orient(
         self, R_cmd: np.ndarray | None, live: bool, aligning: bool, elapsed: float, flags: list[str]
@@ -340,15 +333,18 @@ class CiacBlender:
         orientation: np.ndarray | None,
         flags: list[str],
     ) -> dict[str, Any]:
-        """Flat, JSON-ready fields; None where a quantity was not computed this tick."""
+        """Flat, JSON-ready fields; None where a quantity was not computed this tick.
+
+        The lists are this tick's own (the blender replaces, never mutates, its target and
+        tau_r), so they are handed over without copies."""
         return {
             "t": now,
             "lambda": lam,
-            "lambda_axis": list(weight),
-            "tau_r": None if tau_r is None else list(tau_r),
+            "lambda_axis": weight,
+            "tau_r": tau_r,
             "tau_h": tau_h,
             "tau_h_reindexed": share,  # tau_h + the hand-back offset: what the blend used
-            "target": list(self._target),
+            "target": self._target,
             "u_h": force,
             "surgeme_raw": None if surgeme is None else int(surgeme),
             "surgeme": None if self.throws.confirmed is None else int(self.throws.confirmed),
@@ -357,5 +353,5 @@ class CiacBlender:
             "done": self.throws.done,
             "stage": self.throws.stage,
             "perp_error": None if orientation is None else needle_plane_error(orientation, self._normal),
-            "flags": list(flags),
+            "flags": flags,
         }

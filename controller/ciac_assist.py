@@ -35,6 +35,9 @@ class CiacAssistance:
         self.blender = blender
         self.T_psm_task = np.asarray(T_psm_task, dtype=float)
         self.T_task_psm = np.linalg.inv(self.T_psm_task)
+        # Views of the two transforms' blocks, taken once (slicing them cost a tick 8 views).
+        self._R_task_psm, self._p_task_psm = self.T_task_psm[:3, :3], self.T_task_psm[:3, 3]
+        self._R_psm_task, self._p_psm_task = self.T_psm_task[:3, :3], self.T_psm_task[:3, 3]
         self.surgemes = surgemes
         self.mapping = mapping  # the teleoperation of this arm: master velocity -> tool velocity
         self._vision: tuple[bool, bool] | None = None
@@ -42,7 +45,7 @@ class CiacAssistance:
         self._record: dict[str, Any] = {}
 
     def _to_task(self, p_psm: np.ndarray) -> np.ndarray:
-        return self.T_task_psm[:3, :3] @ p_psm + self.T_task_psm[:3, 3]
+        return self._R_task_psm @ p_psm + self._p_task_psm
 
     def observe(self, keydot_seen: bool, charuco_seen: bool) -> None:
         """A new camera frame's marker visibility; consumed by the next tick."""
@@ -69,15 +72,16 @@ class CiacAssistance:
             self.blender.reset(now, x_tool)
             self._started = True
         vision, self._vision = self._vision, None
+        R_task_psm = self._R_task_psm
         out = self.blender.step(
             now,
             self._to_task(human[:3, 3]),
-            self.T_task_psm[:3, :3] @ self.mapping.velocity(np.asarray(master.linear_velocity, dtype=float)),
+            R_task_psm @ self.mapping.velocity(np.asarray(master.linear_velocity, dtype=float)),
             x_tool,
             self.surgemes.current(now),
             vision=vision,
             orientation_pedal=bool(master.orientation_pedal),
-            R_cmd=self.T_task_psm[:3, :3] @ human[:3, :3],
+            R_cmd=R_task_psm @ human[:3, :3],
             clutch=not live,
             link_ok=autonomy,
         )
@@ -87,9 +91,9 @@ class CiacAssistance:
             self._record["flags"].append("autonomy_off")
             return human
         T = human.copy()
-        T[:3, 3] = self.T_psm_task[:3, :3] @ out.target + self.T_psm_task[:3, 3]
+        T[:3, 3] = self._R_psm_task @ out.target + self._p_psm_task
         if out.orientation is not None:
-            T[:3, :3] = self.T_psm_task[:3, :3] @ out.orientation
+            T[:3, :3] = self._R_psm_task @ out.orientation
         return T
 
     def record(self) -> dict[str, Any]:

@@ -61,7 +61,7 @@ class ThrowSequence:
             raise ValueError(f"now must be a finite time in s, got {now!r}")
         if now < self._last_now:
             raise ValueError(f"time went backwards: {now!r} after {self._last_now!r}")
-        if surgeme is not None:
+        if surgeme is not None and type(surgeme) is not Surgeme:
             surgeme = Surgeme(surgeme)
         self._last_now = now
         if surgeme != self._candidate:

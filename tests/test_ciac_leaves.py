@@ -1,0 +1,72 @@
+"""C-IAC's compiled 3-vector leaves (controller._servo_math: finite3, clip3, toward3) against
+the Python they replaced, bit for bit, with the non-finite and misshapen cases."""
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from controller._servo_math import clip3, finite3, toward3
+
+
+def _finite3_reference(value):
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        return None
+    values = arr.tolist()
+    return values if all(map(math.isfinite, values)) else None
+
+
+@pytest.mark.parametrize("value", [
+    np.array([0.1, -0.2, 0.3]), [0.1, -0.2, 0.3], (1, 2, 3), [1, 2.5, 3], np.arange(6.0)[::2], np.float32([0.1, 0.2, 0.3]),
+    np.arange(3), np.array([math.nan, 0.0, 0.0]), [0.0, math.inf, 0.0], np.array([0.0, 0.0, -math.inf]), np.zeros(4),
+    np.zeros(2), np.zeros((3, 1)), np.zeros((1, 3)), 5.0, [], None, np.eye(4)[:3, 3], np.eye(3)[1],
+])
+def test_finite3_is_the_numpy_check(value):
+    got = finite3(value)
+    expected = _finite3_reference(value)
+    assert got == expected and (got is None or all(type(v) is float for v in got))
+
+
+def test_finite3_refuses_what_numpy_refuses():
+    with pytest.raises(ValueError):
+        finite3([[1.0], [2.0, 3.0]])
+    with pytest.raises(ValueError):
+        finite3("abc")
+
+
+def _bits(values):
+    return struct.pack("3d", *values)  # the same doubles, signed zeros and NaNs included
+
+
+def test_clip3_and_toward3_choose_as_min_and_max_do():
+    rng = np.random.default_rng(11)
+    specials = [0.0, -0.0, math.nan, math.inf, -math.inf, 1e-300]
+    for _ in range(3000):
+        x, lo, hi = (rng.normal(size=3).tolist() for _ in range(3))
+        if rng.random() < 0.3:
+            x[rng.integers(3)] = specials[rng.integers(len(specials))]
+        if rng.random() < 0.2:
+            lo[rng.integers(3)] = x[0]  # ties
+        expected = [min(max(x[i], lo[i]), hi[i]) for i in range(3)]
+        got = clip3(x, lo, hi)
+        assert _bits(got) == _bits(expected)
+        step = abs(float(rng.normal())) * 0.1 if rng.random() < 0.9 else math.inf
+        expected = [min(max(hi[i], x[i] - step), x[i] + step) for i in range(3)]
+        got = toward3(x, hi, step)
+        assert _bits(got) == _bits(expected)
+
+
+def test_clip3_and_toward3_need_three_values():
+    with pytest.raises(ValueError, match="3-vectors"):
+        clip3([0.0, 0.0], [0.0] * 3, [1.0] * 3)
+    with pytest.raises(ValueError, match="3-vectors"):
+        clip3([0.0] * 4, [0.0] * 3, [1.0] * 3)
+    with pytest.raises(ValueError, match="3-vectors"):
+        toward3([0.0] * 3, [0.0] * 2, 0.1)
+    with pytest.raises(TypeError):
+        clip3([0.0] * 3, [0.0] * 3)
+    with pytest.raises(TypeError):
+        toward3([0.0] * 3, [0.0] * 3, "fast")
