@@ -1,6 +1,7 @@
 /* The arithmetic of one servo step (controller._servo_math): the teleoperation target,
  * the joint step bound and the tracking check; and C-IAC's per-tick 3-vector leaves (the
- * input check, the workspace clip and the slew, controller.ciac).
+ * input check, the workspace clip and the slew, controller.ciac; the axis-angle pair of
+ * controller.paradigms' orientation alignment).
  *
  * Each is the only implementation of its formula; the Python classes that own the state
  * and the decisions (controller.teleop.TeleopMapping, controller.rate_limit.RateLimiter,
@@ -223,6 +224,70 @@ static PyObject *toward3(PyObject *module, PyObject *const *args, Py_ssize_t nar
     return list3(out);
 }
 
+/* Python's max(a, b): a unless b > a. */
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+/* rotation_about(axis, angle) -> 3x3 float64 array: Rodrigues, the rotation by angle (rad) about
+ * the unit vector axis. The products in the order controller.paradigms wrote them in Python. */
+static PyObject *rotation_about(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    State *st = state_of(module);
+    double axis[3], R[9];
+    if (check_nargs(nargs, 2, "rotation_about(axis, angle)") < 0) return NULL;
+    if (read_three(args[0], axis, "rotation_about needs a 3-vector axis") < 0) return NULL;
+    double angle = PyFloat_AsDouble(args[1]);
+    if (angle == -1.0 && PyErr_Occurred()) return NULL;
+    if (isinf(angle)) return PyErr_Format(PyExc_ValueError, "math domain error");  /* as math.cos(inf) */
+    double x = axis[0], y = axis[1], z = axis[2], c = cos(angle), s = sin(angle), v = 1.0 - c;
+    R[0] = c + x * x * v, R[1] = x * y * v - z * s, R[2] = x * z * v + y * s;
+    R[3] = y * x * v + z * s, R[4] = c + y * y * v, R[5] = y * z * v - x * s;
+    R[6] = z * x * v - y * s, R[7] = z * y * v + x * s, R[8] = c + z * z * v;
+    PyObject *shape = Py_BuildValue("(ii)", 3, 3);
+    if (shape == NULL) return NULL;
+    PyObject *out = new_array(&st->np, shape, R, 9);
+    Py_DECREF(shape);
+    return out;
+}
+
+/* q / d, or -1 with ZeroDivisionError as Python's float division raises it. */
+static int divide(double q, double d, double *out) {
+    if (d == 0.0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        return -1;
+    }
+    *out = q / d;
+    return 0;
+}
+
+/* axis_angle(R) -> ((x, y, z), angle): unit axis and angle in [0, pi] of a rotation matrix through
+ * its quaternion (Shepperd's branches), operation for operation as the Python it replaced. */
+static PyObject *axis_angle(PyObject *module, PyObject *arg) {
+    State *st = state_of(module);
+    double m[9], w = 0.0, x = 0.0, y = 0.0, z = 0.0, q1, q2, q3;
+    int shaped = read_doubles(&st->np, arg, 3, 3, m);
+    if (shaped == 1) PyErr_SetString(PyExc_ValueError, "axis_angle needs a 3x3 matrix");
+    if (shaped != 0) return NULL;
+    double a = m[0], b = m[1], c = m[2], d = m[3], e = m[4], f = m[5], g = m[6], h = m[7], i = m[8];
+    double trace = a + e + i;
+    if (trace >= py_max(py_max(a, e), i)) {
+        w = sqrt(py_max(1.0 + trace, 0.0)) / 2.0;
+        if (divide(h - f, 4 * w, &x) < 0 || divide(c - g, 4 * w, &y) < 0 || divide(d - b, 4 * w, &z) < 0) return NULL;
+    } else if (a >= e && a >= i) {
+        x = sqrt(py_max(1.0 + a - e - i, 0.0)) / 2.0;
+        if (divide(h - f, 4 * x, &w) < 0 || divide(b + d, 4 * x, &y) < 0 || divide(c + g, 4 * x, &z) < 0) return NULL;
+    } else if (e >= i) {
+        y = sqrt(py_max(1.0 - a + e - i, 0.0)) / 2.0;
+        if (divide(c - g, 4 * y, &w) < 0 || divide(b + d, 4 * y, &x) < 0 || divide(f + h, 4 * y, &z) < 0) return NULL;
+    } else {
+        z = sqrt(py_max(1.0 - a - e + i, 0.0)) / 2.0;
+        if (divide(d - b, 4 * z, &w) < 0 || divide(c + g, 4 * z, &x) < 0 || divide(f + h, 4 * z, &y) < 0) return NULL;
+    }
+    if (w < 0.0) w = -w, x = -x, y = -y, z = -z;
+    double s = sqrt(x * x + y * y + z * z);
+    if (s < 1e-300) return Py_BuildValue("((ddd)d)", 1.0, 0.0, 0.0, 0.0);
+    q1 = x / s, q2 = y / s, q3 = z / s;
+    return Py_BuildValue("((ddd)d)", q1, q2, q3, 2.0 * atan2(s, w));
+}
+
 static PyMethodDef methods[] = {
     {"teleop_target", (PyCFunction)(void (*)(void))teleop_target, METH_FASTCALL,
      "teleop_target(offset, gain, A, tail, position, rotation) -> 4x4 float64 array:\n"
@@ -242,6 +307,11 @@ static PyMethodDef methods[] = {
     {"toward3", (PyCFunction)(void (*)(void))toward3, METH_FASTCALL,
      "toward3(current, goal, step) -> [min(max(goal[i], current[i] - step), current[i] + step) for i in range(3)]:\n"
      "each goal value at most `step` from the current one (C-IAC's slew of its mask and tau_r)."},
+    {"rotation_about", (PyCFunction)(void (*)(void))rotation_about, METH_FASTCALL,
+     "rotation_about(axis, angle) -> 3x3 float64 array: the rotation by angle (rad) about the unit axis (Rodrigues)."},
+    {"axis_angle", (PyCFunction)axis_angle, METH_O,
+     "axis_angle(R) -> ((x, y, z), angle): the unit axis and the angle in [0, pi] of a rotation matrix,\n"
+     "through its quaternion (Shepperd's branches); axis (1, 0, 0) for the identity."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller import _servo_math
 from controller.surgeme import Surgeme
 from firmware_io.sigma7_frames import rotation_error
 
@@ -145,46 +146,15 @@ def needle_plane_error(R_task_tool: np.ndarray, normal_tool: np.ndarray) -> floa
     return math.acos(min(abs(needle_normal(R_task_tool, normal_tool)[0]), 1.0))
 
 
-def rotation_about(axis: Sequence[float], angle: float) -> np.ndarray:
-    """Rodrigues: the rotation by `angle` (rad) about the unit vector `axis`."""
-    x, y, z = axis
-    c, s = math.cos(angle), math.sin(angle)
-    v = 1.0 - c
-    return np.array(
-        [
-            [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
-            [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
-            [z * x * v - y * s, z * y * v + x * s, c + z * z * v],
-        ]
-    )
-
-
-def axis_angle(R: np.ndarray) -> tuple[tuple[float, float, float], float]:
-    """(unit axis, angle in [0, pi]) of a rotation matrix, through its quaternion (Shepperd).
-
-    Written out in floats: scipy's Rotation costs about 0.2 ms a call on this machine's
-    class of CPU, too much at 1 kHz.
-    """
-    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float).tolist()
-    trace = a + e + i
-    if trace >= max(a, e, i):
-        w = math.sqrt(max(1.0 + trace, 0.0)) / 2.0
-        x, y, z = (h - f) / (4 * w), (c - g) / (4 * w), (d - b) / (4 * w)
-    elif a >= e and a >= i:
-        x = math.sqrt(max(1.0 + a - e - i, 0.0)) / 2.0
-        w, y, z = (h - f) / (4 * x), (b + d) / (4 * x), (c + g) / (4 * x)
-    elif e >= i:
-        y = math.sqrt(max(1.0 - a + e - i, 0.0)) / 2.0
-        w, x, z = (c - g) / (4 * y), (b + d) / (4 * y), (f + h) / (4 * y)
-    else:
-        z = math.sqrt(max(1.0 - a - e + i, 0.0)) / 2.0
-        w, x, y = (d - b) / (4 * z), (c + g) / (4 * z), (f + h) / (4 * z)
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-300:
-        return (1.0, 0.0, 0.0), 0.0
-    return (x / s, y / s, z / s), 2.0 * math.atan2(s, w)
+# The rotation arithmetic of the alignment, in C (controller._servo_math; its tests hold it to
+# the Python it replaced, bit for bit): about 2.5 us a call each in Python, and the aligner
+# calls them about three times a tick while the pedal aligns or the hand-back turns.
+#   rotation_about(axis, angle) -> 3x3: Rodrigues, the rotation by angle (rad) about the unit axis.
+#   axis_angle(R) -> ((x, y, z), angle): unit axis and angle in [0, pi] of a rotation, through its
+#     quaternion (Shepperd); written out rather than scipy's Rotation, 0.2 ms a call on this
+#     machine's class of CPU, too much at 1 kHz.
+rotation_about = _servo_math.rotation_about
+axis_angle = _servo_math.axis_angle
 
 
 def needle_plane_goal(R_task_tool: np.ndarray, normal_tool: np.ndarray) -> np.ndarray:

@@ -1,12 +1,13 @@
-"""C-IAC's compiled 3-vector leaves (controller._servo_math: finite3, clip3, toward3) against
-the Python they replaced, bit for bit, with the non-finite and misshapen cases."""
+"""C-IAC's compiled leaves (controller._servo_math): finite3, clip3 and toward3 against the Python
+they replaced, bit for bit, with the non-finite and misshapen cases; rotation_about and
+axis_angle against scipy and each other, on every branch."""
 import math
 import struct
 
 import numpy as np
 import pytest
 
-from controller._servo_math import clip3, finite3, toward3
+from controller._servo_math import axis_angle, clip3, finite3, rotation_about, toward3
 
 
 def _finite3_reference(value):
@@ -70,3 +71,45 @@ def test_clip3_and_toward3_need_three_values():
         clip3([0.0] * 3, [0.0] * 3)
     with pytest.raises(TypeError):
         toward3([0.0] * 3, [0.0] * 3, "fast")
+
+
+def test_rotation_about_is_rodrigues_and_matches_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = float(rng.uniform(-4.0, 4.0))
+        R = rotation_about(tuple(axis.tolist()), angle)
+        assert R.shape == (3, 3) and R.dtype == np.float64
+        np.testing.assert_allclose(R, Rotation.from_rotvec(axis * angle).as_matrix(), rtol=0, atol=1e-14)
+        x, y, z = axis.tolist()
+        c, s = math.cos(angle), math.sin(angle)
+        assert R[0, 1] == x * y * (1.0 - c) - z * s and R[2, 2] == c + z * z * (1.0 - c)  # Python's order, exactly
+    with pytest.raises(ValueError, match="math domain"):
+        rotation_about((1.0, 0.0, 0.0), math.inf)
+    with pytest.raises(ValueError, match="3-vector"):
+        rotation_about((1.0, 0.0), 0.1)
+
+
+def test_axis_angle_inverts_rotation_about_on_every_branch():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(4)
+    for k in range(2000):
+        R = Rotation.random(random_state=k).as_matrix()
+        (x, y, z), angle = axis_angle(R)
+        assert 0.0 <= angle <= math.pi and abs(math.hypot(x, y, z) - 1.0) < 1e-15
+        np.testing.assert_allclose(rotation_about((x, y, z), angle), R, rtol=0, atol=1e-13)
+    for diag, axis in (((1.0, -1.0, -1.0), (1.0, 0.0, 0.0)), ((-1.0, 1.0, -1.0), (0.0, 1.0, 0.0)),
+                       ((-1.0, -1.0, 1.0), (0.0, 0.0, 1.0))):  # half turns: the three non-trace branches
+        got_axis, angle = axis_angle(np.diag(diag))
+        assert angle == math.pi and np.allclose(np.abs(got_axis), axis, atol=0)
+    assert axis_angle(np.eye(3)) == ((1.0, 0.0, 0.0), 0.0)
+    small = rng.normal(size=3) * 1e-9
+    (x, y, z), angle = axis_angle(Rotation.from_rotvec(small).as_matrix())
+    np.testing.assert_allclose(np.array([x, y, z]) * angle, small, rtol=1e-6)
+    with pytest.raises(ValueError, match="3x3"):
+        axis_angle(np.zeros((2, 3)))
+    assert all(map(math.isnan, (*axis_angle(np.full((3, 3), math.nan))[0], axis_angle(np.full((3, 3), math.nan))[1])))
