@@ -107,7 +107,7 @@ class CiacConfig(BaseModel):
     r: float = Field(1e-8, gt=0, description="variance of the model's target reading, m^2")
     lead: float = Field(0.05, ge=0, description="prediction horizon of tau_hat, s (the link delay)")
     intent_backend: Backend = Field(
-        "filterpy", description="filterpy (reference) or scalar: the same estimate to 1e-9 m at about 1/6 the cost"
+        "filterpy", description="filterpy (reference) or scalar: the same estimate to 1e-9 m, a few times cheaper"
     )
     dwell: float = Field(0.1, ge=0, description="surgeme persistence before it counts, s")
     mask_slew: float = Field(0.25, ge=0, description="time for a mask to go 0 <-> 1, s")
