@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from controller._servo_math import clip3, finite3, toward3
 from controller.confidence import ConfidenceSource
 from controller.intent import Backend, IntentEstimator
 from controller.paradigms import (
@@ -82,7 +83,6 @@ from controller.paradigms import (
     pull_hold,
     robot_target,
 )
-from controller._servo_math import clip3, finite3, toward3
 from controller.surgeme import Surgeme
 from controller.throws import ThrowSequence
 
@@ -257,9 +257,9 @@ class CiacBlender:
                 self._reindex(tau_r, tau_h, [lam * before[0], lam * before[1], lam * before[2]], weight)
             o = self._offset
             share = self._clip([tau_h[0] + o[0], tau_h[1] + o[1], tau_h[2] + o[2]])
-            w = weight
-            self._target = self._clip([blend_axis(tau_r[0], share[0], w[0]), blend_axis(tau_r[1], share[1], w[1]),
-                                       blend_axis(tau_r[2], share[2], w[2])])
+            self._target = self._clip([blend_axis(tau_r[0], share[0], weight[0]),
+                                       blend_axis(tau_r[1], share[1], weight[1]),
+                                       blend_axis(tau_r[2], share[2], weight[2])])
         orientation = self._orient(R_cmd, live, orientation_pedal and paradigm in ALIGNING, elapsed, flags)
         record = self._record(now, lam, weight, tau_r, tau_h, share, surgeme, paradigm, force, orientation, flags)
         return CiacOutput(np.array(self._target), orientation, record)

@@ -35,7 +35,7 @@ class CiacAssistance:
         self.blender = blender
         self.T_psm_task = np.asarray(T_psm_task, dtype=float)
         self.T_task_psm = np.linalg.inv(self.T_psm_task)
-        # Views of the two transforms' blocks, taken once (slicing them cost a tick 8 views).
+        # The two transforms' blocks as views taken once (slicing them anew cost eight views a tick).
         self._R_task_psm, self._p_task_psm = self.T_task_psm[:3, :3], self.T_task_psm[:3, 3]
         self._R_psm_task, self._p_psm_task = self.T_psm_task[:3, :3], self.T_psm_task[:3, 3]
         self.surgemes = surgemes
