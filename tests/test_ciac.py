@@ -224,3 +224,20 @@ def test_record_has_the_fields_the_recorder_needs() -> None:
     assert {"t", "lambda", "lambda_axis", "tau_r", "tau_h", "target", "u_h", "surgeme", "surgeme_raw",
             "paradigm", "j", "done", "stage", "perp_error", "flags"} <= rec.keys()
     assert rec["surgeme"] == rec["surgeme_raw"] == rec["paradigm"] == int(Surgeme.PUSH)
+
+
+def test_each_tick_record_keeps_its_values_after_later_ticks() -> None:
+    """The record hands over the tick's own lists without copies: no later tick may change them
+    (hand-back freezes, holds under clutch, a Pull latch)."""
+    import copy
+
+    rig = Rig(CiacBlender(config(intent_backend="filterpy"), LinearRampConfidence(0.2)), np.array([0.02, 0.01, 0.01]))
+    x_cmd = np.array([0.022, 0.012, 0.012])
+    kept, snapshots = [], []
+    for surgeme, kw in ((Surgeme.POSITIONING, {}), (Surgeme.PUSH, {}), (Surgeme.PUSH, {"clutch": True}),
+                        (Surgeme.PULL, {}), (Surgeme.HAND_OFF, {}), (Surgeme.OTHER, {})):
+        for out in rig.run(0.4, x_cmd, surgeme, **kw):
+            kept.append(out.record)
+            snapshots.append(copy.deepcopy(out.record))
+    assert kept == snapshots
+    assert {"clutch"} <= {f for r in kept for f in r["flags"]}
