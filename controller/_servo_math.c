@@ -1,7 +1,8 @@
 /* The arithmetic of one servo step (controller._servo_math): the teleoperation target,
  * the joint step bound and the tracking check; and C-IAC's per-tick 3-vector leaves (the
- * input check, the workspace clip and the slew, controller.ciac; the axis-angle pair of
- * controller.paradigms' orientation alignment).
+ * input check, the workspace clip and the slew, controller.ciac; the frame changes of its
+ * inputs and output, controller.ciac_assist; the axis-angle pair of controller.paradigms'
+ * orientation alignment).
  *
  * Each is the only implementation of its formula; the Python classes that own the state
  * and the decisions (controller.teleop.TeleopMapping, controller.rate_limit.RateLimiter,
@@ -288,6 +289,57 @@ static PyObject *axis_angle(PyObject *module, PyObject *arg) {
     return Py_BuildValue("((ddd)d)", q1, q2, q3, 2.0 * atan2(s, w));
 }
 
+/* The 4x4 rigid transform `T` (row-major) and three values `p`; 0, or -1 with an exception. */
+static int read_frame_and_vector(Numpy *np, PyObject *T, PyObject *p, double *frame, double *v, const char *what) {
+    int shaped = read_doubles(np, T, 4, 4, frame);
+    if (shaped == 1) PyErr_Format(PyExc_ValueError, "%s needs a 4x4 transform", what);
+    if (shaped != 0) return -1;
+    shaped = read_exact3(np, p, v);
+    if (shaped == 1) PyErr_Format(PyExc_ValueError, "%s needs a 3-vector", what);
+    return shaped == 0 ? 0 : -1;
+}
+
+/* frame_point(T, p) -> [x, y, z]: T[:3, :3] p + T[:3, 3], each row summed left to right. */
+static PyObject *frame_point(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    double T[16], p[3], out[3];
+    if (check_nargs(nargs, 2, "frame_point(T, p)") < 0) return NULL;
+    if (read_frame_and_vector(&state_of(module)->np, args[0], args[1], T, p, "frame_point") < 0) return NULL;
+    for (int i = 0; i < 3; i++) out[i] = T[4 * i] * p[0] + T[4 * i + 1] * p[1] + T[4 * i + 2] * p[2] + T[4 * i + 3];
+    return list3(out);
+}
+
+/* frame_vector(T, v) -> [x, y, z]: T[:3, :3] v (a velocity changes frame without the translation). */
+static PyObject *frame_vector(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    double T[16], v[3], out[3];
+    if (check_nargs(nargs, 2, "frame_vector(T, v)") < 0) return NULL;
+    if (read_frame_and_vector(&state_of(module)->np, args[0], args[1], T, v, "frame_vector") < 0) return NULL;
+    for (int i = 0; i < 3; i++) out[i] = T[4 * i] * v[0] + T[4 * i + 1] * v[1] + T[4 * i + 2] * v[2];
+    return list3(out);
+}
+
+/* frame_rotation(T, R) -> 3x3 float64 array T[:3, :3] R; R a 3x3, or the rotation block of a 4x4 pose. */
+static PyObject *frame_rotation(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    State *st = state_of(module);
+    double T[16], M[16], out[9];
+    if (check_nargs(nargs, 2, "frame_rotation(T, R)") < 0) return NULL;
+    int shaped = read_doubles(&st->np, args[0], 4, 4, T);
+    if (shaped == 1) PyErr_SetString(PyExc_ValueError, "frame_rotation needs a 4x4 transform");
+    if (shaped != 0) return NULL;
+    int stride = 3;
+    shaped = read_doubles(&st->np, args[1], 3, 3, M);
+    if (shaped == 1) stride = 4, shaped = read_doubles(&st->np, args[1], 4, 4, M);
+    if (shaped == 1) PyErr_SetString(PyExc_ValueError, "frame_rotation needs a 3x3 rotation or a 4x4 pose");
+    if (shaped != 0) return NULL;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            out[3 * i + j] = T[4 * i] * M[j] + T[4 * i + 1] * M[stride + j] + T[4 * i + 2] * M[2 * stride + j];
+    PyObject *shape = Py_BuildValue("(ii)", 3, 3);
+    if (shape == NULL) return NULL;
+    PyObject *array = new_array(&st->np, shape, out, 9);
+    Py_DECREF(shape);
+    return array;
+}
+
 static PyMethodDef methods[] = {
     {"teleop_target", (PyCFunction)(void (*)(void))teleop_target, METH_FASTCALL,
      "teleop_target(offset, gain, A, tail, position, rotation) -> 4x4 float64 array:\n"
@@ -307,6 +359,13 @@ static PyMethodDef methods[] = {
     {"toward3", (PyCFunction)(void (*)(void))toward3, METH_FASTCALL,
      "toward3(current, goal, step) -> [min(max(goal[i], current[i] - step), current[i] + step) for i in range(3)]:\n"
      "each goal value at most `step` from the current one (C-IAC's slew of its mask and tau_r)."},
+    {"frame_point", (PyCFunction)(void (*)(void))frame_point, METH_FASTCALL,
+     "frame_point(T, p) -> [x, y, z]: the point p (3 values) in the frame the 4x4 rigid transform T maps into,\n"
+     "T[:3, :3] p + T[:3, 3]."},
+    {"frame_vector", (PyCFunction)(void (*)(void))frame_vector, METH_FASTCALL,
+     "frame_vector(T, v) -> [x, y, z]: the vector v (3 values) rotated by the 4x4 transform T, T[:3, :3] v."},
+    {"frame_rotation", (PyCFunction)(void (*)(void))frame_rotation, METH_FASTCALL,
+     "frame_rotation(T, R) -> 3x3 float64 array T[:3, :3] R, R a 3x3 rotation or a 4x4 pose (its rotation)."},
     {"rotation_about", (PyCFunction)(void (*)(void))rotation_about, METH_FASTCALL,
      "rotation_about(axis, angle) -> 3x3 float64 array: the rotation by angle (rad) about the unit axis (Rodrigues)."},
     {"axis_angle", (PyCFunction)axis_angle, METH_O,

@@ -5,7 +5,9 @@ adapter expresses it in the task frame (through `T_psm_task`, from the camera-ro
 registration and the ChArUco board in the lab, from the scene in the harness), lets the
 `CiacBlender` blend it with the robot's target, and maps the result back. Only the tool
 position is blended; the orientation is the operator's unless the orientation pedal has
-C-IAC align the needle plane (Positioning and Push).
+C-IAC align the needle plane (Positioning and Push). The frame changes are the C leaves
+frame_point, frame_vector and frame_rotation (controller._servo_math): as numpy matrix
+products they were six calls a tick at a few microseconds each.
 
 `next_trial(now)` is the experimenter's console of the paper's target-reaching study: it
 completes the current entry point and restarts the confidence (the linear ramp), so that
@@ -17,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from controller._servo_math import frame_point, frame_rotation, frame_vector
 from controller.ciac import CiacBlender
 from controller.surgeme import SurgemeSource
 from controller.teleop import TeleopMapping
@@ -35,17 +38,11 @@ class CiacAssistance:
         self.blender = blender
         self.T_psm_task = np.asarray(T_psm_task, dtype=float)
         self.T_task_psm = np.linalg.inv(self.T_psm_task)
-        # The two transforms' blocks as views taken once (slicing them anew cost eight views a tick).
-        self._R_task_psm, self._p_task_psm = self.T_task_psm[:3, :3], self.T_task_psm[:3, 3]
-        self._R_psm_task, self._p_psm_task = self.T_psm_task[:3, :3], self.T_psm_task[:3, 3]
         self.surgemes = surgemes
         self.mapping = mapping  # the teleoperation of this arm: master velocity -> tool velocity
         self._vision: tuple[bool, bool] | None = None
         self._started = False
         self._record: dict[str, Any] = {}
-
-    def _to_task(self, p_psm: np.ndarray) -> np.ndarray:
-        return self._R_task_psm @ p_psm + self._p_task_psm
 
     def observe(self, keydot_seen: bool, charuco_seen: bool) -> None:
         """A new camera frame's marker visibility; consumed by the next tick."""
@@ -67,21 +64,21 @@ class CiacAssistance:
         With `autonomy` False (the controller's link or camera budget is broken) C-IAC takes
         its tick as on a lost link (its filter restarts when autonomy returns) and the
         operator's pose comes back unchanged: lambda 0, recorded as such."""
-        x_tool = self._to_task(measured[:3, 3])
+        T_task_psm = self.T_task_psm
+        x_tool = frame_point(T_task_psm, measured[:3, 3])
         if not self._started:
             self.blender.reset(now, x_tool)
             self._started = True
         vision, self._vision = self._vision, None
-        R_task_psm = self._R_task_psm
         out = self.blender.step(
             now,
-            self._to_task(human[:3, 3]),
-            R_task_psm @ self.mapping.velocity(np.asarray(master.linear_velocity, dtype=float)),
+            frame_point(T_task_psm, human[:3, 3]),
+            frame_vector(T_task_psm, self.mapping.velocity(np.asarray(master.linear_velocity, dtype=float))),
             x_tool,
             self.surgemes.current(now),
             vision=vision,
             orientation_pedal=bool(master.orientation_pedal),
-            R_cmd=R_task_psm @ human[:3, :3],
+            R_cmd=frame_rotation(T_task_psm, human),
             clutch=not live,
             link_ok=autonomy,
         )
@@ -91,9 +88,9 @@ class CiacAssistance:
             self._record["flags"].append("autonomy_off")
             return human
         T = human.copy()
-        T[:3, 3] = self._R_psm_task @ out.target + self._p_psm_task
+        T[:3, 3] = frame_point(self.T_psm_task, out.target)
         if out.orientation is not None:
-            T[:3, :3] = self._R_psm_task @ out.orientation
+            T[:3, :3] = frame_rotation(self.T_psm_task, out.orientation)
         return T
 
     def record(self) -> dict[str, Any]:

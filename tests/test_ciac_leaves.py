@@ -1,13 +1,23 @@
 """C-IAC's compiled leaves (controller._servo_math): finite3, clip3 and toward3 against the Python
 they replaced, bit for bit, with the non-finite and misshapen cases; rotation_about and
-axis_angle against scipy and each other, on every branch."""
+axis_angle against scipy and each other, on every branch; the frame changes against numpy's
+matrix products (to an ulp: the sums run left to right, BLAS's in its own order)."""
 import math
 import struct
 
 import numpy as np
 import pytest
 
-from controller._servo_math import axis_angle, clip3, finite3, rotation_about, toward3
+from controller._servo_math import (
+    axis_angle,
+    clip3,
+    finite3,
+    frame_point,
+    frame_rotation,
+    frame_vector,
+    rotation_about,
+    toward3,
+)
 
 
 def _finite3_reference(value):
@@ -113,3 +123,31 @@ def test_axis_angle_inverts_rotation_about_on_every_branch():
     with pytest.raises(ValueError, match="3x3"):
         axis_angle(np.zeros((2, 3)))
     assert all(map(math.isnan, (*axis_angle(np.full((3, 3), math.nan))[0], axis_angle(np.full((3, 3), math.nan))[1])))
+
+
+def test_frame_changes_are_the_matrix_products_to_an_ulp():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(6)
+    for k in range(300):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rotation.random(random_state=k).as_matrix(), rng.normal(0, 0.2, 3)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = Rotation.random(random_state=500 + k).as_matrix(), rng.normal(0, 0.1, 3)
+        p = pose[:3, 3]  # a strided view, as the assistance hands it over
+        got = frame_point(T, p)
+        assert all(type(v) is float for v in got)
+        np.testing.assert_allclose(got, T[:3, :3] @ p + T[:3, 3], rtol=0, atol=2e-16)
+        np.testing.assert_allclose(frame_vector(T, p.tolist()), T[:3, :3] @ p, rtol=0, atol=2e-16)
+        R = frame_rotation(T, pose)
+        assert R.shape == (3, 3) and R.dtype == np.float64
+        np.testing.assert_array_equal(R, frame_rotation(T, pose[:3, :3].copy()))
+        np.testing.assert_allclose(R, T[:3, :3] @ pose[:3, :3], rtol=0, atol=5e-16)
+    nan = frame_point(T, [math.nan, 0.0, 0.0])  # carried through: the blender's input check refuses it
+    assert math.isnan(nan[0]) and finite3(nan) is None
+    with pytest.raises(ValueError, match="4x4"):
+        frame_point(np.eye(3), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="3-vector"):
+        frame_vector(np.eye(4), [0.0, 0.0])
+    with pytest.raises(ValueError, match="3x3 rotation or a 4x4"):
+        frame_rotation(np.eye(4), np.eye(2))
