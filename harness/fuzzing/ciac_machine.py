@@ -37,7 +37,7 @@ MACHINE_CONFIG = CiacConfig(
     pull_height=0.02,
     dwell=0.05,
     mask_slew=0.1,
-    intent_backend="scalar",  # equal to filterpy to 1e-9 (tests/test_intent.py), and 6x cheaper
+    intent_backend="scalar",  # equal to filterpy to 1e-9 (tests/test_intent.py), and cheaper a step
 )
 DT = MACHINE_CONFIG.dt
 FRAME_TICKS = 33  # a camera frame every 33 ms during waits (30 Hz)
