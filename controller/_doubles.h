@@ -44,7 +44,8 @@ static int is_float64(const Py_buffer *view) {
 }
 
 /* The rows x cols elements (row-major) of a 2-D array-like; a 1-D one when rows is 0 (then
- * the first `cols` of at least `cols`). 1 if `obj` has another shape, -1 on an error. */
+ * the first `cols` of at least `cols`) or -1 (then exactly `cols`). 1 if `obj` has another
+ * shape, -1 on an error. */
 static int read_doubles(Numpy *np, PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, double *out) {
     PyObject *array = NULL;
     for (int attempt = 0; attempt < 2; attempt++) {
@@ -52,11 +53,11 @@ static int read_doubles(Numpy *np, PyObject *obj, Py_ssize_t rows, Py_ssize_t co
         Py_buffer view;
         if (PyObject_CheckBuffer(source) && PyObject_GetBuffer(source, &view, PyBUF_RECORDS_RO) == 0) {
             if (is_float64(&view)) {
-                int shaped = rows == 0 ? view.ndim == 1 && view.shape[0] >= cols
+                int shaped = rows <= 0 ? view.ndim == 1 && (rows == 0 ? view.shape[0] >= cols : view.shape[0] == cols)
                                        : view.ndim == 2 && view.shape[0] == rows && view.shape[1] == cols;
                 if (shaped) {
                     const char *base = (const char *)view.buf;
-                    Py_ssize_t n_rows = rows == 0 ? 1 : rows, row_stride = rows == 0 ? 0 : view.strides[0];
+                    Py_ssize_t n_rows = rows <= 0 ? 1 : rows, row_stride = rows <= 0 ? 0 : view.strides[0];
                     Py_ssize_t col_stride = view.strides[view.ndim - 1];
                     for (Py_ssize_t i = 0; i < n_rows; i++)
                         for (Py_ssize_t j = 0; j < cols; j++)

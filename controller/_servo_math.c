@@ -131,28 +131,7 @@ static int read_exact3(Numpy *np, PyObject *obj, double *out) {
         for (int i = 0; i < 3; i++) out[i] = PyFloat_AS_DOUBLE(PyList_GET_ITEM(obj, i));
         return 0;
     }
-    PyObject *array = NULL;
-    for (int attempt = 0; attempt < 2; attempt++) {
-        PyObject *source = attempt == 0 ? obj : array;
-        Py_buffer view;
-        if (PyObject_CheckBuffer(source) && PyObject_GetBuffer(source, &view, PyBUF_RECORDS_RO) == 0) {
-            if (is_float64(&view)) {
-                int shaped = view.ndim == 1 && view.shape[0] == 3;
-                for (int i = 0; shaped && i < 3; i++)
-                    memcpy(&out[i], (const char *)view.buf + i * view.strides[0], sizeof(double));
-                PyBuffer_Release(&view);
-                Py_XDECREF(array);
-                return shaped ? 0 : 1;
-            }
-            PyBuffer_Release(&view);
-        }
-        PyErr_Clear();
-        if (attempt == 0 && (array = PyObject_CallFunctionObjArgs(np->asarray, obj, (PyObject *)&PyFloat_Type, NULL))
-                                == NULL)
-            return -1;
-    }
-    Py_XDECREF(array);
-    return 1;
+    return read_doubles(np, obj, -1, 3, out);
 }
 
 static PyObject *list3(const double *v) {
