@@ -14,10 +14,10 @@ reported once per switch or episode.
 
 The kinds, when each is detected and what follows, are tabled in `controller.safety`.
 
-Marker tracking and the recogniser's forward pass are not run on the tick: `_see` hands
-each new frame to a `VisionWorker`, `_recognise` each 20 Hz window to a
-`RecognitionWorker` (controller.workers), and the tick acts on their results when they
-count.
+Marker tracking and the recogniser are not run on the tick: `_see` hands each new frame
+to a `VisionWorker`, `_recognise` each 20 Hz sample of the devices to a
+`RecognitionWorker` (features, window and forward pass; controller.workers), and the
+tick acts on their results when they count.
 
 Joint commands: every setpoint is within the joint limits and within
 JOINT_VELOCITY_LIMITS * min(period, 2 * nominal) of the previous one, per joint.
@@ -37,7 +37,6 @@ from controller.link_budget import CameraWatch
 from controller.loop_timing import LoopTiming
 from controller.safety import ALIGNING, DISABLED, ENABLED, FAULT, HOMING, SafetyEvent, SupervisorState
 from controller.teleop import TeleopMapping
-from controller.tool_motion import ToolMotion
 from controller.vision import MarkerTracker, Refusal, VisionResult
 from controller.vision_worker import VisionWorker
 from controller.workers import INLINE, Processing
@@ -125,7 +124,6 @@ class Controller:
         self.camera = camera
         self.recogniser = recogniser
         self.timing = LoopTiming(nominal_period)
-        self._tool_motion = {arm: ToolMotion() for arm in self.links}
         self.events: list[ControllerEvent] = []
         self.repeats: dict[tuple[int, str], int] = {}
         self._episode: dict[int, set[str]] = {arm: set() for arm in self.links}
@@ -203,20 +201,17 @@ class Controller:
                 assist.observe(result.keydot_seen, result.board_seen)
 
     def _recognise(self, now: float) -> None:
-        """Give the recogniser its 20 Hz sample: both masters and both tools (left, right);
-        the forward pass runs in its worker."""
-        devices = {}
-        for arm, link in self.links.items():
-            master = link.master.latest
-            try:
-                pose, js = link.psm.measured_cp(), link.psm.measured_js()
-            except PsmNotReady:
-                return
-            if master is None:
-                return
-            devices[arm] = (master, self._tool_motion[arm].sample(now, pose.T, js.jaw))
-        (master_right, psm_right), (master_left, psm_left) = devices[1], devices[2]
-        self.recognition.sample(now, master_left, master_right, psm_left, psm_right)
+        """Give the recogniser its 20 Hz sample: both masters and both PSMs' measured joints
+        (left, right); features, window and forward pass are its worker's."""
+        right, left = self.links[1], self.links[2]
+        master_right, master_left = right.master.latest, left.master.latest
+        if master_right is None or master_left is None:
+            return
+        try:
+            joints_right, joints_left = right.psm.measured_jp(), left.psm.measured_jp()
+        except PsmNotReady:
+            return
+        self.recognition.sample(now, master_left, master_right, joints_left, joints_right)
 
     def _report(self, now: float, arm: int, kind: str, detail: str) -> None:
         self.events.append(ControllerEvent(now, arm, kind, detail))

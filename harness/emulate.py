@@ -4,8 +4,10 @@ This is the one module where the wall clock and sleep are allowed, because a dry
 about real time: a person runs `ciac-harness emulate` in one terminal and the production
 controller (`ciac-harness controller --bench ...`) in another. Scenarios never import it.
 
-`EmulatedDvrk` holds both PSMs in one pybullet world, each on an in-process virtual bus
-that a `SocketcandServer` exposes on 127.0.0.1 (channels psm1 and psm2), and both sigma.7
+`EmulatedDvrk` holds both PSMs in one pybullet world, each on an in-process python-can
+bus (`ciac-lockstep`: python-can's `virtual` semantics without its deep copy and locking
+queue per frame; every bus on it is stepped by this loop's thread) that a
+`SocketcandServer` exposes on 127.0.0.1 (channels psm1 and psm2), and both sigma.7
 masters as `RealtimeSigma7Service`s streaming a simulated hand at 1 kHz from their own
 threads. `step(now)` servoes both arms, steps the physics and pumps the bus bridge; a
 `Pacer` calls it every millisecond of the monotonic clock, in one thread. When the last
@@ -273,13 +275,13 @@ class EmulatedDvrk:
         channels = {}
         run = next(_run_ids)
         for arm, (_, name) in PAIRS.items():
-            virtual = f"ciac-emulate{run}-{name}"
-            bus = can.Bus(interface="virtual", channel=virtual, fd=True)
+            channel = f"ciac-emulate{run}-{name}"
+            bus = can.Bus(interface="ciac-lockstep", channel=channel, fd=True)
             self._device_buses.append(bus)
             psm = EmulatedPsm(self.world, arm, bus, cable_stretch=CableStretch(CableStretchConfig(seed=seed * 10 + arm)))
             psm.reset_joints(joints[arm], jaw=0.3)
             self.psms[arm] = psm
-            channels[name] = functools.partial(can.Bus, interface="virtual", channel=virtual, fd=True)
+            channels[name] = functools.partial(can.Bus, interface="ciac-lockstep", channel=channel, fd=True)
         self.socketcand = SocketcandServer(channels, port=ports.socketcand)
         if hands is None:
             rotations = aligned_rotations(self.scene, joints)

@@ -134,7 +134,7 @@ def test_recogniser_samples_every_device_at_20_hz(scenario):
         assert recogniser.last_probabilities is not None  # a full 3 s window was classified
         assert recogniser.last_probabilities.sum() == pytest.approx(1.0, abs=1e-5)
         assert not recogniser.rejects
-        psm1 = bench.rig.controller._tool_motion[1]
+        psm1 = bench.rig.controller.recognition.tool_motion[1]  # (left, right): PSM1 is the right
         # the right hand moves at 10 mm/s: the tool at 3 mm/s along the display's right
         expected = bench.scenario.controller.scale * 0.01 * bench.scenario.scene.T_world_camera[:3, 0]
         R_world_psm1 = bench.scenario.scene.T_world_psm(1)[:3, :3]

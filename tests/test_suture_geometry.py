@@ -154,3 +154,42 @@ def test_a_push_that_leaves_the_needle_out_of_the_tissue_goes_back_to_positionin
     assert operator.stage == stage
     reverted = [(20.0, 1, Surgeme.POSITIONING)] if stage == "position" else []
     assert operator.transitions == [(0.0, 1, Surgeme.POSITIONING), *reverted]  # the step to Push was set by hand
+
+
+def _tool_view(T_tool: np.ndarray):
+    from harness.suture.operator import View
+
+    return View(time=0.0, T_world_tool={1: T_tool, 2: np.eye(4)}, jaw={1: 0.0, 2: 0.6}, holder=1,
+                needle_tip=T_tool[:3, 3], needle_grasp=T_tool[:3, 3], inserted=False, emerged=False, extracted=False)
+
+
+@pytest.mark.parametrize("tool_moves", [False, True])
+def test_an_operator_whose_tool_stays_still_while_the_hand_travels_turns_the_wrist_to_the_tool(world, tool_moves):
+    """The wall-clock C-IAC suture's stall: after a master-link gap the supervisor holds the
+    arm until the wrist matches the tool (5 deg), which C-IAC has turned meanwhile."""
+    from harness.suture.hand import rotation_between
+    from harness.suture.operator import SutureOperator
+    from harness.suture.skill import skill_level
+
+    operator = SutureOperator(skill_level("expert"), world, np.eye(3), np.eye(3), 0.3, 1, seed=1,
+                              hand_rotations={1: np.eye(3), 2: np.eye(3)})
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = rotation_about((0.0, 0.0, 1.0), math.radians(20.0)), [0.01, 0.02, 0.05]
+    hand = operator.hands[1]
+    assert not operator._realign(1.0, _tool_view(T))  # the first view: nothing to compare with yet
+    hand.move(1.0, 0.5, np.array([0.0, 0.003, 0.0]))  # 3 mm at the tool: 10 mm of hand travel
+    later = T.copy()
+    if tool_moves:
+        later[:3, 3] += [0.0, 0.001, 0.0]  # the tool followed (1 mm): nothing to mend
+    turned = operator._realign(2.0, _tool_view(later))
+    assert turned is (not tool_moves) and operator.realignments == int(not tool_moves)
+    _, before = rotation_between(np.eye(3), T[:3, :3])
+    assert math.degrees(before) == pytest.approx(20.0)
+    angles = []
+    for k in range(1, 6):  # later decisions, each once the last turn is done, the tool as still
+        operator._realign(2.0 + 3.0 * k, _tool_view(later))
+        angles.append(math.degrees(rotation_between(hand.rotation_at(5.0 + 3.0 * k), T[:3, :3])[1]))
+    if tool_moves:
+        assert operator.realignments == 0 and angles == pytest.approx([20.0] * 5)
+    else:  # the turns go on while the tool stays still, and bring the wrist within the dVRK's 5 deg
+        assert operator.realignments == 6 and min(angles) < 5.0

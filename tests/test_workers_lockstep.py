@@ -176,20 +176,38 @@ def test_at_wall_clock_a_window_that_comes_while_the_forward_pass_runs_is_a_miss
     recogniser.classify = gated
     worker = RecognitionWorker(recogniser, Processing(threaded=True, deterministic=False))
     rng = np.random.default_rng(4)
+    joints = (0.1, -0.2, 0.12, 0.3, 0.1, -0.1, 0.4)  # a tool pose, still
+
+    def sample(k: int) -> None:  # 20 Hz samples: the window fills at the 60th (k = 59)
+        hands = [hand_state(np.zeros(3), rng.normal(0.0, 0.05, 3)) for _ in range(2)]
+        worker.sample(k * recogniser.period, *hands, joints, joints)
+
+    def settle() -> None:  # the worker's job done and its result taken
+        while worker._worker.pending:
+            worker.poll(10.0)
+            started.wait(0.001)
+
     try:
-        for k in range(recogniser.window + 2):  # 20 Hz samples: the window fills at the 60th
-            now = k * recogniser.period
-            hands = [hand_state(np.zeros(3), rng.normal(0.0, 0.05, 3)) for _ in range(4)]
-            worker.sample(now, *hands)
-            worker.poll(now)
-            if k == recogniser.window - 1:
-                assert started.wait(10.0)  # the first window is in the forward pass
-        assert (worker.counters.steps, worker.counters.missed) == (3, 2)
-        assert recogniser.last_probabilities is None and recogniser.samples == recogniser.window + 2
+        for k in range(recogniser.window - 1):
+            sample(k)
+            settle()  # each sample its own job: the worker is idle when the next comes
+        sample(recogniser.window - 1)
+        assert started.wait(10.0)  # the first window is in the forward pass
+        sample(recogniser.window)
+        sample(recogniser.window + 1)
+        # the two samples that came meanwhile wait on the tick's side, not yet in the window
+        assert (worker.counters.steps, worker.counters.missed) == (1, 0)
+        assert recogniser.last_probabilities is None and recogniser.samples == recogniser.window
         release.set()
-        while recogniser.last_probabilities is None:
-            worker.poll(10.0) or started.wait(0.001)
-        np.testing.assert_allclose(recogniser.last_probabilities.sum(), 1.0, rtol=1e-6)
+        settle()
+        first = recogniser.last_probabilities
+        np.testing.assert_allclose(first.sum(), 1.0, rtol=1e-6)
+        sample(recogniser.window + 2)  # goes with the two waiting: all enter, the newest is classified
+        settle()
+        assert (worker.counters.steps, worker.counters.missed) == (4, 2)
+        assert recogniser.samples == recogniser.window + 3
+        assert recogniser.last_probabilities is not first
+        np.testing.assert_allclose(worker.tool_motion[0].linear_velocity, 0.0, atol=1e-12)  # the tool is still
     finally:
         release.set()
         worker.close()

@@ -10,9 +10,9 @@ at the first sample, and the rest are ignored. A sample with non-finite numbers 
 counted and skipped; a silence longer than MAX_GAP_STEPS periods empties the window
 (a window across a gap is not 3 s of motion), while the emitted class is held.
 
-`push` is `sample` (the tick's part: the 20 Hz grid, the window), `classify` (the
-forward pass, which `controller.recognition_worker` runs in a thread) and `deliver`
-(the filter); the controller calls the three apart.
+`push` is `take_slot` (the 20 Hz grid: the tick's only part), `ingest` (the window),
+`classify` (the forward pass) and `deliver` (the filter). The controller calls them
+apart: `controller.recognition_worker` runs `ingest` and `classify` in its thread.
 
 Latency: eager `nn.TransformerEncoder` at batch 1 costs about 1.25 ms here, much of it
 Python dispatch around the fused encoder-layer kernel. The classifier therefore runs a
@@ -58,33 +58,40 @@ class OnlineSurgemeClassifier:
         self._filled = 0
         self._origin: float | None = None
         self._next_due = -math.inf
-        self._last_sample: float | None = None
+        self._last_slot: float | None = None  # the tick's side: the grid
+        self._last_sample: float | None = None  # the window's side (the worker's, off the tick)
         self.last_probabilities: np.ndarray | None = None
         self.rejects: Counter[str] = Counter()
         self.samples = 0
 
     def due(self, now: float) -> bool:
         """Whether a sample at `now` would be taken (on or past the next 20 Hz grid point)."""
-        if self._last_sample is not None and now < self._last_sample:
-            raise ValueError(f"time went backwards: {now} after {self._last_sample}")
+        if self._last_slot is not None and now < self._last_slot:
+            raise ValueError(f"time went backwards: {now} after {self._last_slot}")
         return now >= self._next_due - _TOLERANCE
 
     def push(self, now: float, features: np.ndarray) -> None:
         """Offer the 28 features of `now`; taken only if a 20 Hz sample is due, and classified
-        at once (`sample` then `classify` then `deliver`)."""
-        window = self.sample(now, features)
-        if window is not None:
-            self.deliver(self.classify(window))
+        at once (`take_slot`, `ingest`, `classify`, `deliver`)."""
+        if self.take_slot(now):
+            window = self.ingest(now, features)
+            if window is not None:
+                self.deliver(self.classify(window))
 
-    def sample(self, now: float, features: np.ndarray) -> np.ndarray | None:
-        """Take the features of `now` if a 20 Hz sample is due; the window to classify (its
-        own copy, W x 28) once the window is full, else None. Cheap: the tick's part."""
+    def take_slot(self, now: float) -> bool:
+        """Whether a 20 Hz sample is due at `now`; if so it is taken (the grid moves on)."""
         if not self.due(now):
-            return None
+            return False
+        self._schedule(now)
+        self._last_slot = now
+        return True
+
+    def ingest(self, now: float, features: np.ndarray) -> np.ndarray | None:
+        """The features of a taken sample enter the window; the window to classify (its own
+        copy, W x 28) once it is full, else None. Samples come in time order."""
         x = np.asarray(features, dtype=np.float64)
         if x.shape != (N_FEATURES,):
             raise ValueError(f"features must have shape ({N_FEATURES},), got {x.shape}")
-        self._schedule(now)
         if not np.isfinite(x).all():
             self.rejects["non_finite"] += 1
             return None

@@ -18,6 +18,8 @@ The protocol, raw mode only, exactly as python-can 4.6's client speaks it:
                                            decimal, which agrees only up to 9 bytes)
     server  < frame ID SECONDS.USECS HEXDATA >   data as one contiguous hex string
     server  < error ID SECONDS.USECS >           a CAN error frame
+                                           (stamped with the caller's clock when the
+                                           pump takes the frame off the bus)
 
 Each session gets its own endpoint on the channel's bus (`channels[name]()`), as
 socketcand opens a socket per client. Neither side of raw mode carries CAN FD flags,
@@ -51,6 +53,7 @@ import socket
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
+from itertools import repeat
 
 import can
 from can.util import CAN_FD_DLC
@@ -61,7 +64,8 @@ from firmware_io.net import is_loopback
 
 #: an unterminated command longer than this is garbage (the longest valid one is ~210 chars)
 MAX_COMMAND = 512
-_HEX = re.compile(r"[0-9A-Fa-f]{1,8}")
+#: a send's tokens after the verb, joined by single spaces: each 1 to 8 hex digits
+_HEX_TOKENS = re.compile(r"[0-9A-Fa-f]{1,8}(?: [0-9A-Fa-f]{1,8})*")
 _VALID_LENGTHS = frozenset(CAN_FD_DLC)
 
 
@@ -101,10 +105,11 @@ class PumpWork:
             setattr(self, f.name, max(getattr(self, f.name), getattr(other, f.name)))
 
 
-def frame_line(msg: can.Message) -> str:
-    """One bus frame as socketcand sends it in raw mode."""
+def frame_line(msg: can.Message, stamp: float | None = None) -> str:
+    """One bus frame as socketcand sends it in raw mode, stamped `stamp` (s; default the
+    message's own timestamp)."""
     ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-    stamp = f"{msg.timestamp:.6f}"
+    stamp = f"{msg.timestamp if stamp is None else stamp:.6f}"
     if msg.is_error_frame:
         return f"< error {ident} {stamp} >"
     return f"< frame {ident} {stamp} {bytes(msg.data).hex().upper()} >"
@@ -283,7 +288,8 @@ class SocketcandServer:
         session.tx.send(b"< ok >")
 
     def _send(self, session: _Session, tokens: list[str], now: float) -> None:
-        if len(tokens) < 3 or not all(_HEX.fullmatch(t) for t in tokens[1:]):
+        # whole-line checks and C-level maps: this runs for every joint-bus frame, 2 per ms
+        if len(tokens) < 3 or not _HEX_TOKENS.fullmatch(" ".join(tokens[1:])):
             self.rejected["bad_syntax"] += 1
             return
         ident, length, data = tokens[1], int(tokens[2], 16), tokens[3:]
@@ -292,7 +298,7 @@ class SocketcandServer:
         if len(ident) not in (3, 8) or can_id > (0x1FFFFFFF if extended else 0x7FF):
             self.rejected["bad_id"] += 1
             return
-        if any(len(b) > 2 for b in data):
+        if max(map(len, data), default=0) > 2:
             self.rejected["bad_byte"] += 1
             return
         if length not in _VALID_LENGTHS:
@@ -301,7 +307,7 @@ class SocketcandServer:
         if len(data) != length:
             self.rejected["length_mismatch"] += 1
             return
-        msg = can.Message(arbitration_id=can_id, is_extended_id=extended, data=bytes(int(b, 16) for b in data),
+        msg = can.Message(arbitration_id=can_id, is_extended_id=extended, data=bytes(map(int, data, repeat(16))),
                           is_fd=length > 8)
         try:
             session.bus.send(msg, timeout=0)
@@ -319,7 +325,7 @@ class SocketcandServer:
             if msg is None:
                 break
             if live:
-                lines.append(frame_line(msg))
+                lines.append(frame_line(msg, now))  # when the server took it, as socketcand stamps
             else:
                 self.dropped += 1
         if lines and session.tx.send("".join(lines).encode()):

@@ -125,6 +125,10 @@ class Hand:
                              self.R_hand_world @ np.asarray(displacement_world, dtype=float) / self.scale,
                              axis, float(angle), lever)
 
+    def position_at(self, now: float) -> np.ndarray:
+        """The hand's position (hand base frame) at `now`, tremor and leaks apart."""
+        return self.motion.at(now)[0] if self.motion is not None else self.position
+
     def rotation_at(self, now: float) -> np.ndarray:
         """The wrist's rotation (hand base frame) at `now`, tremor apart."""
         return self.motion.at(now)[2] if self.motion is not None else self.rotation

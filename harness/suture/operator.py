@@ -41,6 +41,12 @@ PULL_DIRECTION = np.array([0.0, 0.5, math.sqrt(0.75)])  # task frame: up and acr
 STAGE_SURGEME = {"position": Surgeme.POSITIONING, "push": Surgeme.PUSH, "pull": Surgeme.PULL,
                  "thread": Surgeme.OTHER, "handoff": Surgeme.HAND_OFF}
 THREAD_DIRECTION = np.array([0.2, 0.6, 0.77]) / np.linalg.norm([0.2, 0.6, 0.77])
+#: A tool that looks still (tip within STILL_TIP, turned less than STILL_TURN) while its hand
+#: travels NOT_FOLLOWING_TRAVEL (master frame) is read as not following: the controller
+#: holds the arm (after a master-link gap, say) until the wrist matches the tool again.
+STILL_TIP = 2e-5  # m
+STILL_TURN = math.radians(0.2)
+NOT_FOLLOWING_TRAVEL = 2e-3  # m
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,9 @@ class SutureOperator:
         self.done = False
         self.transitions: list[tuple[float, int, Surgeme]] = [(0.0, 1, Surgeme.POSITIONING)]
         self._ready = {1: 0.0, 2: 0.0}
+        #: per arm: the tool pose seen still, the hand's position then, whether turning to it
+        self._still: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}
+        self.realignments = 0
         self._next_decision = r.reaction_time
         self._enter(0.0)
 
@@ -122,8 +131,31 @@ class SutureOperator:
     def update(self, now: float, view: View | None) -> dict[int, object]:
         if not self.done and view is not None and now >= self._next_decision:
             self._next_decision = now + 0.5 * self.skill.reach.reaction_time
-            getattr(self, f"_{self.stage}")(now, view)
+            if not self._realign(now, view):
+                getattr(self, f"_{self.stage}")(now, view)
         return {arm: hand.state(now) for arm, hand in self.hands.items()}
+
+    def _realign(self, now: float, view: View) -> bool:
+        """Turn the wrist of a hand whose tool is not following to the tool as seen (what
+        the dVRK asks before it engages again), and again after each turn while the tool
+        stays still; whether a hand did so."""
+        for arm, hand in self.hands.items():
+            T, travelled = view.T_world_tool[arm], hand.position_at(now)
+            still = self._still.get(arm)
+            if still is None or not _looks_still(still[0], T):
+                self._still[arm] = (T, travelled, False)
+                continue
+            _, start, turning = still
+            if not self._free(now, arm) or (
+                    not turning and float(np.linalg.norm(travelled - start)) < NOT_FOLLOWING_TRAVEL):
+                continue
+            seen = hand.R_hand_world @ self.display.rotation(now, T[:3, :3])
+            axis, angle = rotation_between(hand.rotation_at(now), seen)
+            self._reach(now, arm, np.zeros(3), first=not turning, axis=hand.R_world_hand @ axis, angle=angle)
+            self._still[arm] = (T, travelled, True)
+            self.realignments += 1
+            return True
+        return False
 
     # -- planning ---------------------------------------------------------------------------
     def _free(self, now: float, arm: int) -> bool:
@@ -363,3 +395,11 @@ class SutureOperator:
                 self.hands[1].grip(now, OPEN, s.grip_time)
                 self._ready[1] = now + s.grip_time
                 self.phase, self._dwell_until = "meet", None
+
+
+def _looks_still(T_before: np.ndarray, T_now: np.ndarray) -> bool:
+    """Whether a tool moved less than a still one may (STILL_TIP, STILL_TURN) between two views."""
+    if float(np.linalg.norm(T_now[:3, 3] - T_before[:3, 3])) > STILL_TIP:
+        return False
+    cosine = 0.5 * (float(np.trace(T_before[:3, :3].T @ T_now[:3, :3])) - 1.0)
+    return cosine >= math.cos(STILL_TURN)
