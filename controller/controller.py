@@ -180,6 +180,9 @@ class Controller:
             recognition.poll(now)
         for link in self.links.values():
             self._update_arm(now, period, link)
+        for worker in (self.vision, recognition):
+            if worker is not None:
+                worker.dispatch()
 
     def _see(self, now: float) -> None:
         """Hand a new frame, if one came, to the tracker's worker; tell the assistance what

@@ -72,6 +72,10 @@ class RecognitionWorker:
                 if probabilities is not None:
                     self.recogniser.deliver(probabilities)
 
+    def dispatch(self) -> None:
+        """Start the sample submitted this tick (controller.workers: the tick's last step)."""
+        self._worker.dispatch()
+
     def _classify_newest(self, samples: list[DeviceSample]) -> np.ndarray | None:
         """The worker's job: every sample into the window; the newest full window classified."""
         window = None

@@ -59,6 +59,10 @@ class VisionWorker:
         counters.latency.extend(now - result.timestamp for result in out)
         return out
 
+    def dispatch(self) -> None:
+        """Start the frame submitted this tick (controller.workers: the tick's last step)."""
+        self._worker.dispatch()
+
     @property
     def durations(self) -> array:
         """s of tracking each frame (the worker's time, beside the tick)."""

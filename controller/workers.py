@@ -9,15 +9,19 @@ When a result counts is declared, not measured. `Processing.deterministic` (lock
 every job is due at its arrival time plus `Processing.latency`, and the tick that reaches
 that time waits for its result if the thread has not finished, so a run is the same bit
 for bit whether the job ran in a thread or inline. Otherwise (wall clock) a tick takes
-only results that are ready and never waits. `Processing.threaded` False runs each job
-inline at submission (the reference that the threaded runs are compared with).
+only results that are ready and never waits, and a job submitted during a tick starts
+only at `dispatch()`, which the controller calls as the tick's last step: the thread's
+own Python (before OpenCV or torch let go of the GIL) then runs while the tick sleeps,
+not in the middle of the tick whenever the tick lets go of the GIL. `Processing.threaded`
+False runs each job inline at submission (the reference that the threaded runs are
+compared with).
 """
 from __future__ import annotations
 
+import threading
 from array import array
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Generic, TypeVar
@@ -49,29 +53,63 @@ LOCKSTEP = Processing(threaded=True)
 WALL_CLOCK = Processing(threaded=True, deterministic=False)
 
 
-@dataclass
-class _Job(Generic[J]):
-    due: float
-    job: J
-    future: Future
+class _Job(Generic[J, R]):
+    """One job: due time, input, outcome; `done` is held until the job has run."""
+
+    __slots__ = ("due", "job", "result", "error", "done")
+
+    def __init__(self, due: float, job: J) -> None:
+        self.due, self.job = due, job
+        self.result: R | None = None
+        self.error: BaseException | None = None
+        self.done = threading.Lock()
+        self.done.acquire()
 
 
 class Worker(Generic[J, R]):
-    """Runs `work(job)` in one thread (or inline) and hands back (job, result) in submission order."""
+    """Runs `work(job)` in one thread (or inline) and hands back (job, result) in submission order.
+
+    The hand-over is a deque and two locks used as signals (`wake`: the thread sleeps on it
+    until the tick has queued work; each job's `done`: held until the job has run), a few
+    C calls a job where `concurrent.futures` cost about 25 us of the tick's Python.
+    """
 
     def __init__(self, work: Callable[[J], R], name: str, processing: Processing) -> None:
         self.work = work
         self.processing = processing
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix=name) if processing.threaded else None
-        self._jobs: deque[_Job[J]] = deque()
+        self._jobs: deque[_Job[J, R]] = deque()  # submitted, result not taken (the tick's side)
+        self._queue: deque[_Job[J, R]] = deque()  # not started (the thread takes from the left)
+        self._closing = False
         self.durations = array("d")  # s of each job's work (8 bytes a job), for `ciac-harness bench`
+        self._thread: threading.Thread | None = None
+        if processing.threaded:
+            self._wake = threading.Lock()
+            self._wake.acquire()
+            self._thread = threading.Thread(target=self._serve, name=name, daemon=True)
+            self._thread.start()
 
-    def _run(self, job: J) -> R:
+    def _run(self, job: _Job[J, R]) -> None:
         t0 = perf_counter()
         try:
-            return self.work(job)
+            job.result = self.work(job.job)
+        except Exception as error:  # re-raised where the result is taken, as inline code would
+            job.error = error
         finally:
             self.durations.append(perf_counter() - t0)
+            job.done.release()
+
+    def _serve(self) -> None:
+        queue = self._queue
+        while True:
+            self._wake.acquire()
+            while queue:
+                try:
+                    job = queue.popleft()
+                except IndexError:  # the tick dropped it meanwhile
+                    break
+                self._run(job)
+            if self._closing:
+                return
 
     @property
     def pending(self) -> int:
@@ -80,25 +118,34 @@ class Worker(Generic[J, R]):
 
     def busy(self) -> bool:
         """Whether a job is still computing (or waiting to)."""
-        return any(not job.future.done() for job in self._jobs)
+        return any(job.done.locked() for job in self._jobs)
 
     def submit(self, job: J, arrival: float) -> None:
         """Start `job`, which arrived at `arrival` (controller time, s)."""
-        if self._pool is not None:
-            future = self._pool.submit(self._run, job)
-        else:
-            future = Future()
-            try:
-                future.set_result(self._run(job))
-            except Exception as error:  # re-raised where the result is taken, as inline code would
-                future.set_exception(error)
-        self._jobs.append(_Job(arrival + self.processing.latency, job, future))
+        entry: _Job[J, R] = _Job(arrival + self.processing.latency, job)
+        self._jobs.append(entry)
+        if self._thread is None:
+            self._run(entry)
+            return
+        self._queue.append(entry)
+        if self.processing.deterministic:
+            self.dispatch()
+
+    def dispatch(self) -> None:
+        """Let the thread start what is queued (wall clock: the tick's last step)."""
+        if self._queue and self._wake.locked():  # only the tick releases it, only the thread takes it
+            self._wake.release()
 
     def drop_queued(self) -> int:
-        """Cancel the jobs not started yet (newest-only hand-over); how many were dropped."""
-        kept: deque[_Job[J]] = deque(job for job in self._jobs if not job.future.cancel())
-        dropped = len(self._jobs) - len(kept)
-        self._jobs = kept
+        """Drop the jobs not started yet (newest-only hand-over); how many were dropped."""
+        dropped = 0
+        while True:
+            try:
+                entry = self._queue.pop()
+            except IndexError:
+                break
+            self._jobs.remove(entry)
+            dropped += 1
         return dropped
 
     def take(self, now: float) -> list[tuple[J, R]]:
@@ -111,14 +158,21 @@ class Worker(Generic[J, R]):
             if wait:
                 if head.due > now + _TOLERANCE:
                     break
-            elif not head.future.done():
+                head.done.acquire()
+            elif not head.done.acquire(blocking=False):
                 break
             jobs.popleft()
-            out.append((head.job, head.future.result()))
+            if head.error is not None:
+                raise head.error
+            out.append((head.job, head.result))
         return out
 
     def close(self) -> None:
         """Drop what has not started, wait for the running job, join the thread (idempotent)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._queue.clear()
         self._jobs.clear()
+        if self._thread is not None and not self._closing:
+            self._closing = True
+            if self._wake.locked():
+                self._wake.release()
+            self._thread.join()

@@ -49,6 +49,7 @@ from pathlib import Path
 from time import perf_counter
 
 import can
+import cv2
 import numpy as np
 
 from controller.bench import PAIRS, BenchConfig, BenchError, load_bench
@@ -414,8 +415,11 @@ class Realtime:
     enough for the camera watch. They stay real-time because of the GIL: a worker at normal
     priority preempted while it holds the GIL stalls the tick (measured: a 100 ms lateness,
     vision results 205 ms late at p99). A thread starts with its creator's policy, so
-    `demote()` (called once a second, the loop's housekeeping) moves the threads started since. Linux only,
-    root or CAP_SYS_NICE; BadInput when the OS refuses."""
+    `demote()` (called once a second, the loop's housekeeping) moves the threads started since.
+    OpenCV's own pool threads are not Python threads (`demote` cannot see them) and would run
+    one marker detection on every core at the tick's priority, starving whatever else the
+    host runs (emulate's physics); so OpenCV runs single-threaded, in the worker's thread.
+    Linux only, root or CAP_SYS_NICE; BadInput when the OS refuses."""
 
     def __init__(self, priority: int) -> None:
         self.priority = priority
@@ -429,6 +433,7 @@ class Realtime:
             raise BadInput(f"--realtime {self.priority}: the OS refused SCHED_FIFO ({error}); it needs Linux and "
                            "root or CAP_SYS_NICE (chrt -f works as a check)") from None
         self._main = threading.get_native_id()
+        cv2.setNumThreads(1)
         self.demote()
         return self
 

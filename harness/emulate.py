@@ -8,9 +8,12 @@ controller (`ciac-harness controller --bench ...`) in another. Scenarios never i
 bus (`ciac-lockstep`: python-can's `virtual` semantics without its deep copy and locking
 queue per frame; every bus on it is stepped by this loop's thread) that a
 `SocketcandServer` exposes on 127.0.0.1 (channels psm1 and psm2), and both sigma.7
-masters as `RealtimeSigma7Service`s streaming a simulated hand at 1 kHz from their own
-threads. `step(now)` servoes both arms, steps the physics and pumps the bus bridge; a
-`Pacer` calls it every millisecond of the monotonic clock, in one thread. When the last
+masters as `RealtimeSigma7Service`s streaming a simulated hand at 1 kHz. `step(now)`
+streams both masters, servoes both arms, steps the physics and pumps the bus bridge; a
+`Pacer` calls it every millisecond of the monotonic clock, in one thread. (The masters
+had threads of their own; waiting for the GIL while the physics stepped, their streams
+went silent for 10-20 ms at a time on a busy machine, past the controller's 30 ms
+watchdog now and then.) When the last
 controller leaves an arm's bus the arm is power-cycled (BOOT, then DISABLED), so the next
 dry run starts from a clean arm; a real arm would stay in FAULT until acknowledged.
 With a live view (`harness.live`) the step also streams the arms' frames, joints and
@@ -305,7 +308,7 @@ class EmulatedDvrk:
         try:
             self.socketcand.start()
             for service in self.masters.values():
-                service.start()
+                service.start(thread=False)  # stepped by `step`, on this loop's thread
                 self._streaming.append(service)
         except OSError:
             self.close()
@@ -327,7 +330,10 @@ class EmulatedDvrk:
         return BenchConfig(name="emulated", description="ciac-harness emulate on 127.0.0.1", masters=masters, psms=psms)
 
     def step(self, now: float) -> None:
-        """One millisecond: both arms servo, the physics steps, the bus bridge delivers."""
+        """One millisecond: both masters stream, both arms servo, the physics steps, the bus
+        bridge delivers."""
+        for service in self._streaming:
+            service.tick(now)
         for psm in self.psms.values():
             psm.update(now, PERIOD)
         self.world.step()

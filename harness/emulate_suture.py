@@ -8,7 +8,7 @@ thread (pybullet's): the arms servo and step; the operator, on the scenario's cl
 acts on the newest `View` its display has shown; every 10 ms the ground truth (tool
 poses, jaws) moves the needle and enters the display, which shows it a display-delay
 later; when an endoscope frame is due a `Snapshot` goes to the camera's own
-process (`harness.emulate_camera`). The masters' threads stream the operator's newest states.
+process (`harness.emulate_camera`). The masters stream the operator's newest states.
 
 The scenario's clock starts when the operator can start: both masters connected and both
 PSMs enabled by a controller for `SETTLE` s (its supervisor then holds the arms while it
@@ -97,7 +97,7 @@ class WallClockSuture:
         self.done = threading.Event()
 
     def _state(self, arm: int, now: float) -> Sigma7State:
-        """What master `arm` streams (from its own thread): the operator's newest state."""
+        """What master `arm` streams (from `EmulatedDvrk.step`): the operator's newest state."""
         return self._states[arm]
 
     def start(self) -> BenchConfig:

@@ -182,9 +182,6 @@ def test_the_operator_sutures_from_what_it_sees_through_a_controller_on_the_serv
                 now = clock.advance(PERIOD)
                 suture.step(now)
                 controller.update(now, PERIOD)
-                # the masters stream from their own threads: hand them the GIL once a tick, as
-                # the 1 kHz loops do in their sleep (the tick's own socket calls keep it)
-                time.sleep(0)
             states = {arm: link.supervisor.state.name for arm, link in controller.links.items()}
     finally:
         suture.close()

@@ -65,7 +65,7 @@ def _camera_run(tmp_path, name: str, vision: Processing) -> tuple:
 def test_vision_in_a_thread_equals_inline_frame_for_frame_and_digest(tmp_path):
     inline, seen_inline, counted_inline, _ = _camera_run(tmp_path, "inline", INLINE)
     threaded, seen_threaded, counted, threads = _camera_run(tmp_path, "thread", LOCKSTEP)
-    assert threads == ["vision_0"]  # the thread really ran the tracker
+    assert threads == ["vision"]  # the thread really ran the tracker
     assert len(seen_inline) >= 55 and sum(s[3] and s[4] for s in seen_inline) >= 50  # markers in view
     assert [s[1:] for s in seen_threaded] == [s[1:] for s in seen_inline]  # capture time, sequence, seen flags
     assert [s[0] for s in seen_threaded] == [s[0] for s in seen_inline]  # on the same ticks
@@ -98,7 +98,7 @@ def test_the_recogniser_in_a_thread_emits_what_inline_does_on_a_short_suture(tmp
         runs[name + "-counters"] = hook.controller.recognition.counters
         runs[name + "-probabilities"] = hook.controller.recogniser.last_probabilities
     inline, threaded = runs["inline"], runs["thread"]
-    assert runs["thread-threads"] == ["recognition_0"] and runs["inline-threads"] == []
+    assert runs["thread-threads"] == ["recognition"] and runs["inline-threads"] == []
     predicted = threaded.timeline["predicted"]
     assert (predicted[:55] == -1).all() and (predicted[-20:] >= 0).all()  # emits once its 3 s window and EMA fill
     np.testing.assert_array_equal(predicted, inline.timeline["predicted"])
@@ -121,11 +121,15 @@ def test_at_wall_clock_a_busy_worker_is_never_waited_for_and_drops_the_older_fra
     worker: Worker[int, int] = Worker(slow, "test", Processing(threaded=True, deterministic=False))
     try:
         worker.submit(1, 0.001)
+        assert not started.wait(0.05)  # at wall clock a job starts at the tick's end
+        worker.dispatch()
         assert started.wait(10.0)
         worker.submit(2, 0.002)
+        worker.dispatch()
         assert worker.take(5.0) == [] and worker.busy()  # job 1 not done: the tick goes on, never waits
         assert worker.drop_queued() == 1 and worker.pending == 1  # job 2 never started: dropped
         worker.submit(3, 0.003)
+        worker.dispatch()
         release.set()
         while worker.pending:
             worker.take(5.0) or started.wait(0.001)
@@ -181,6 +185,7 @@ def test_at_wall_clock_a_window_that_comes_while_the_forward_pass_runs_is_a_miss
     def sample(k: int) -> None:  # 20 Hz samples: the window fills at the 60th (k = 59)
         hands = [hand_state(np.zeros(3), rng.normal(0.0, 0.05, 3)) for _ in range(2)]
         worker.sample(k * recogniser.period, *hands, joints, joints)
+        worker.dispatch()  # the tick's last step
 
     def settle() -> None:  # the worker's job done and its result taken
         while worker._worker.pending:

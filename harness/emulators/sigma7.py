@@ -238,6 +238,10 @@ class EmulatedSigma7Server:
         if not (still_open and readable):
             self.client_connected = False
 
+    def connection_waiting(self) -> bool:
+        """Whether a controller waits in the listen backlog (never blocks)."""
+        return self._listener is not None and bool(select.select([self._listener], [], [], 0)[0])
+
     def refuse_others(self) -> None:
         """Close, at once, every connection waiting while a controller has this master.
 
@@ -313,10 +317,15 @@ def settle_forces(client: Sigma7Client, server: EmulatedSigma7Server, timeout: f
 class RealtimeSigma7Service:
     """Dry runs only (`ciac-harness emulate`): streams `hand(now)` at `rate_hz` of wall time.
 
-    Runs the lock-step server from its own thread on a monotonic clock, accepting a new
-    controller whenever the previous one leaves and refusing any other meanwhile. Never
-    use it in a scenario.
+    Runs the lock-step server on a monotonic clock, accepting a new controller whenever the
+    previous one leaves and refusing any other meanwhile. `tick(now)` is one period's work:
+    either from the service's own thread (`start()`) or from a caller's 1 kHz loop
+    (`start(thread=False)`, as `harness.emulate` steps both masters beside the PSMs: no
+    thread waiting for the GIL while the physics steps). Never use it in a scenario.
     """
+
+    #: s a connecting controller's login may take (the one blocking step, once a session)
+    LOGIN_TIMEOUT = 1.0
 
     def __init__(self, hand: Callable[[float], Sigma7State], clock: Clock | None = None,
                  rate_hz: float = 1000.0, impairment: LinkImpairment | None = None,
@@ -328,30 +337,39 @@ class RealtimeSigma7Service:
         self.period = 1.0 / rate_hz
         self.server = EmulatedSigma7Server(impairment, seed, port=port, key=key)
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="sigma7-emulator", daemon=True)
+        self._thread: threading.Thread | None = None
 
-    def start(self) -> tuple[str, int]:
+    def start(self, thread: bool = True) -> tuple[str, int]:
         address = self.server.start()
-        self._thread.start()
+        if thread:
+            self._thread = threading.Thread(target=self._run, name="sigma7-emulator", daemon=True)
+            self._thread.start()
         return address
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join()
+        if self._thread is not None:
+            self._thread.join()
         self.server.close()
+
+    def tick(self, now: float) -> None:
+        """Take a waiting controller, or stream the hand's state at `now` and pump the link."""
+        server = self.server
+        if not server.client_connected:
+            if not server.connection_waiting():
+                return
+            try:
+                server.accept(timeout=self.LOGIN_TIMEOUT)
+            except (TimeoutError, ConnectionError):  # gone again, or not a keyed controller
+                return
+        server.publish(now, self.hand(now))
+        server.pump(now)
+        server.refuse_others()
 
     def _run(self) -> None:
         next_tick = self.clock.now()
         while not self._stop.is_set():
-            if not self.server.client_connected:
-                try:
-                    self.server.accept(timeout=0.1)
-                except (TimeoutError, ConnectionError):  # nobody yet, or not a keyed controller
-                    continue
-                next_tick = self.clock.now()
             now = self.clock.now()
-            self.server.publish(now, self.hand(now))
-            self.server.pump(now)
-            self.server.refuse_others()
+            self.tick(now)
             next_tick = max(next_tick + self.period, now)  # behind schedule: skip, don't burst
             self._stop.wait(max(0.0, next_tick - self.clock.now()))
