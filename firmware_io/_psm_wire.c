@@ -6,6 +6,9 @@
  * message's layout (byte offset and struct code of each signal, as cantools parsed them)
  * to `Layout`, and `firmware_io.psm_limits` hands its tables to `JointLimits`.
  *
+ * The socketcand client (`firmware_io.socketcand_bus`) turns the daemon's ASCII lines into
+ * can.Message objects here too (`socketcand_frames`), with the same message builder.
+ *
  * Floats are IEEE: float32 signals round to nearest, a value beyond float32 is written as
  * +-inf (as cantools writes it). Build with -O2 -ffp-contract=off: no fused multiply-add,
  * so every machine computes the same bits.
@@ -847,9 +850,184 @@ done:
     return same == 1 ? 0 : -1;
 }
 
+/* --- socketcand's frame lines --------------------------------------------------------- */
+/* What `firmware_io.socketcand_bus` did per line in Python, word for word: `line.split()`,
+ * `parts[0] == b"<"`, `float(parts[3])`, `int(ident, 16)`, `bytearray.fromhex(...)`, and the
+ * can.Message of a `frame` or an `error` line; anything else (or any of those failing) is
+ * malformed. The numbers go through CPython's own parsers, so they accept what float()
+ * and int() accept. */
+
+#define MAX_WORDS 6  /* a valid line has at most 5; a 6th only says "too many" */
+
+static int is_hex_digit(char c) {
+    return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F');
+}
+
+static int hex_value(char c) {
+    return c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10;
+}
+
+/* A new reference to float(word) or int(word, 16); NULL (no error set) if it does not parse. */
+static PyObject *parse_word(const char *word, Py_ssize_t size, int as_int) {
+    PyObject *out = NULL;
+    if (as_int) {
+        char small[64];
+        char *buffer = size < (Py_ssize_t)sizeof small ? small : PyMem_Malloc((size_t)size + 1);
+        if (buffer == NULL)
+            return NULL;  /* no memory for a word that long: malformed */
+        if (memchr(word, 0, (size_t)size) == NULL) {  /* int(b"1\x00", 16) fails too */
+            memcpy(buffer, word, (size_t)size);
+            buffer[size] = 0;
+            char *end = NULL;
+            out = PyLong_FromString(buffer, &end, 16);
+            if (out != NULL && end != buffer + size)
+                Py_CLEAR(out);
+        }
+        if (buffer != small)
+            PyMem_Free(buffer);
+    } else {
+        PyObject *text = PyBytes_FromStringAndSize(word, size);
+        if (text != NULL) {
+            out = PyFloat_FromString(text);
+            Py_DECREF(text);
+        }
+    }
+    if (out == NULL)
+        PyErr_Clear();
+    return out;
+}
+
+/* The message of one line (between '<'-side text and the '>' already cut off), a new
+ * reference; Py_None (new reference) if malformed; NULL on a real error (memory). */
+static PyObject *socketcand_line(const char *line, Py_ssize_t size, PyTypeObject *type, PyObject *channel) {
+    const char *word[MAX_WORDS];
+    Py_ssize_t length[MAX_WORDS];
+    int n = 0;
+    Py_ssize_t i = 0;
+    while (i < size && n < MAX_WORDS) {
+        while (i < size && Py_ISSPACE(line[i]))
+            i++;
+        if (i == size)
+            break;
+        Py_ssize_t start = i;
+        while (i < size && !Py_ISSPACE(line[i]))
+            i++;
+        word[n] = line + start;
+        length[n++] = i - start;
+    }
+    if (n < 4 || length[0] != 1 || word[0][0] != '<')
+        Py_RETURN_NONE;
+    int is_frame = length[1] == 5 && memcmp(word[1], "frame", 5) == 0 && n <= 5;
+    int is_error = length[1] == 5 && memcmp(word[1], "error", 5) == 0 && n == 4;
+    if (!is_frame && !is_error)
+        Py_RETURN_NONE;
+    PyObject *stamp = parse_word(word[3], length[3], 0);
+    PyObject *ident = stamp == NULL ? NULL : parse_word(word[2], length[2], 1);
+    if (ident == NULL) {
+        Py_XDECREF(stamp);
+        Py_RETURN_NONE;
+    }
+    PyObject *data;
+    if (is_frame) {
+        Py_ssize_t chars = n == 5 ? length[4] : 0;
+        int valid = chars % 2 == 0;
+        for (Py_ssize_t k = 0; valid && k < chars; k++)
+            valid = is_hex_digit(word[4][k]);
+        if (!valid) {
+            Py_DECREF(stamp);
+            Py_DECREF(ident);
+            Py_RETURN_NONE;
+        }
+        data = PyByteArray_FromStringAndSize(NULL, chars / 2);
+        if (data != NULL) {
+            char *bytes = PyByteArray_AS_STRING(data);
+            for (Py_ssize_t k = 0; k < chars / 2; k++)
+                bytes[k] = (char)(hex_value(word[4][2 * k]) << 4 | hex_value(word[4][2 * k + 1]));
+        }
+    } else {
+        data = PyByteArray_FromStringAndSize("\0", 1);  /* python-can's client gives one zero byte */
+        PyObject *mask = data == NULL ? NULL : PyLong_FromUnsignedLong(0x1FFFFFFFUL);
+        PyObject *masked = mask == NULL ? NULL : PyNumber_And(ident, mask);
+        Py_XDECREF(mask);
+        Py_SETREF(ident, masked);
+        if (ident == NULL)
+            Py_CLEAR(data);
+    }
+    if (data == NULL) {
+        Py_DECREF(stamp);
+        Py_XDECREF(ident);
+        return NULL;
+    }
+    Py_ssize_t dlc = PyByteArray_GET_SIZE(data);
+    PyObject *values[N_SLOTS];
+    values[S_TIMESTAMP] = stamp;
+    values[S_ID] = ident;
+    values[S_EXTENDED] = PyBool_FromLong(is_error || length[2] != 3);
+    values[S_REMOTE] = Py_NewRef(Py_False);
+    values[S_ERROR] = PyBool_FromLong(is_error);
+    values[S_CHANNEL] = Py_NewRef(channel);
+    values[S_DLC] = PyLong_FromSsize_t(dlc);
+    values[S_DATA] = data;
+    values[S_FD] = PyBool_FromLong(dlc > 8);
+    values[S_RX] = Py_NewRef(Py_True);
+    values[S_BRS] = Py_NewRef(Py_False);
+    values[S_ESI] = Py_NewRef(Py_False);
+    if (values[S_DLC] == NULL) {
+        for (int k = 0; k < N_SLOTS; k++)
+            Py_XDECREF(values[k]);
+        return NULL;
+    }
+    return new_message(type, values);
+}
+
+static PyObject *
+socketcand_frames(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4 || !PyBytes_Check(args[0]) || !PyType_Check(args[2]) || !PyLong_Check(args[3])) {
+        PyErr_SetString(PyExc_TypeError, "socketcand_frames(text: bytes, channel, message_type, longest: int)");
+        return NULL;
+    }
+    const char *text = PyBytes_AS_STRING(args[0]);
+    Py_ssize_t size = PyBytes_GET_SIZE(args[0]), longest = PyLong_AsSsize_t(args[3]);
+    if (longest == -1 && PyErr_Occurred())
+        return NULL;
+    PyTypeObject *type = (PyTypeObject *)args[2];
+    PyObject *messages = PyList_New(0);
+    if (messages == NULL)
+        return NULL;
+    long malformed = 0;
+    Py_ssize_t start = 0;
+    for (;;) {
+        const char *end = memchr(text + start, '>', (size_t)(size - start));
+        if (end == NULL)
+            break;
+        Py_ssize_t stop = end - text;
+        PyObject *msg = socketcand_line(text + start, stop - start, type, args[1]);
+        if (msg == NULL || (msg != Py_None && PyList_Append(messages, msg) < 0)) {
+            Py_XDECREF(msg);
+            Py_DECREF(messages);
+            return NULL;
+        }
+        malformed += msg == Py_None;
+        Py_DECREF(msg);
+        start = stop + 1;
+    }
+    Py_ssize_t rest = size - start;
+    if (rest > longest) {
+        malformed++;
+        rest = 0;
+        start = size;
+    }
+    return Py_BuildValue("(NNl)", messages, PyBytes_FromStringAndSize(text + start, rest), malformed);
+}
+
 static PyMethodDef module_methods[] = {
     {"message_copy", (PyCFunction)(void (*)(void))message_copy, METH_FASTCALL,
      "message_copy(msg, channel, is_rx) -> a new message like msg, with its own data, on channel."},
+    {"socketcand_frames", (PyCFunction)(void (*)(void))socketcand_frames, METH_FASTCALL,
+     "socketcand_frames(text, channel, message_type, longest) -> (messages, rest, malformed): the frame and\n"
+     "error lines of socketcand's raw mode in text; rest is the unfinished line (dropped, and counted\n"
+     "malformed, beyond longest bytes)."},
     {NULL},
 };
 

@@ -6,8 +6,9 @@ send here (a select and a recv per call, every debug line formatted, per-byte te
 which for two arms was most of a dry-run tick, and each of its system calls is one more
 point where the tick hands the GIL to a worker (issue 12, point 5). This one reads
 everything the kernel holds with one non-blocking `recv` when its inbox is empty, parses
-the lines with bytes operations, and writes each frame with one `send`; both calls keep
-the GIL (firmware_io.socket_io).
+the lines into messages in C (`firmware_io/_psm_wire.c`: the Python parse and
+`can.Message(...)` were about 8 us a frame at wall clock), and writes each frame with one
+`send`; both calls keep the GIL (firmware_io.socket_io).
 
 The bytes are python-can's: a frame goes out as python-can 4.6's client writes it
 (`< send ID LEN B0 B1 ... >`, LEN and bytes in unpadded hex; tests/test_socketcand_bus.py
@@ -34,6 +35,7 @@ from typing import Any
 import can
 from can.bus import LOG
 
+from firmware_io._psm_wire import socketcand_frames
 from firmware_io.socket_io import SendQueue, read_available
 
 #: an unterminated line longer than this is garbage (a 64-byte frame's line is ~160 chars)
@@ -119,35 +121,11 @@ class SocketcandBus(can.BusABC):
             raise can.CanOperationError("socketcand connection closed or reset")
 
     def _parse(self, text: bytes) -> None:
-        *lines, rest = text.split(b">")
-        if len(rest) > _LONGEST_LINE:
-            self.malformed += 1
-            rest = b""
-        self._buffer = rest
-        for line in lines:
-            message = self._message(line.split())
-            if message is None:
-                self.malformed += 1
-            else:
-                self._inbox.append(message)
-
-    def _message(self, parts: list[bytes]) -> can.Message | None:
-        """The frame of one line's words (`<`, `frame`, ID, SECONDS.USECS[, HEXDATA]), or None."""
-        try:
-            if parts[0] != b"<":
-                return None
-            kind, ident, stamp = parts[1], parts[2], float(parts[3])
-            if kind == b"frame" and len(parts) <= 5:
-                data = bytearray.fromhex(parts[4].decode("ascii")) if len(parts) == 5 else bytearray()
-                return can.Message(timestamp=stamp, arbitration_id=int(ident, 16), data=data, dlc=len(data),
-                                   is_extended_id=len(ident) != 3, is_fd=len(data) > 8, is_rx=True,
-                                   channel=self.channel)
-            if kind == b"error" and len(parts) == 4:  # no payload: python-can's client gives one zero byte
-                return can.Message(timestamp=stamp, arbitration_id=int(ident, 16) & 0x1FFFFFFF, is_error_frame=True,
-                                   data=bytearray(1), dlc=1, is_extended_id=True, is_rx=True, channel=self.channel)
-        except (IndexError, ValueError, UnicodeDecodeError):
-            pass
-        return None
+        """Every whole line of `text` into the inbox (compiled: `_psm_wire.socketcand_frames`);
+        the unfinished rest waits for the next read."""
+        messages, self._buffer, malformed = socketcand_frames(text, self.channel, can.Message, _LONGEST_LINE)
+        self.malformed += malformed
+        self._inbox.extend(messages)
 
     # --- sending --------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:

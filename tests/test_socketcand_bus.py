@@ -219,3 +219,56 @@ def test_an_unreachable_daemon_is_an_initialization_error():
         port = s.getsockname()[1]  # bound, never listening: refused
     with pytest.raises(can.CanInitializationError, match="not reachable"):
         SocketcandBus("psm1", "127.0.0.1", port, connect_timeout=0.2)
+
+
+def _reference_line(line: bytes, channel: str) -> can.Message | None:
+    """What a socketcand line means, in plain Python (the specification the C parser meets)."""
+    parts = line.split()
+    try:
+        if parts[0] != b"<":
+            return None
+        kind, ident, stamp = parts[1], parts[2], float(parts[3])
+        if kind == b"frame" and len(parts) <= 5:
+            data = bytearray.fromhex(parts[4].decode("ascii")) if len(parts) == 5 else bytearray()
+            return can.Message(timestamp=stamp, arbitration_id=int(ident, 16), data=data, dlc=len(data),
+                               is_extended_id=len(ident) != 3, is_fd=len(data) > 8, is_rx=True, channel=channel)
+        if kind == b"error" and len(parts) == 4:
+            return can.Message(timestamp=stamp, arbitration_id=int(ident, 16) & 0x1FFFFFFF, is_error_frame=True,
+                               data=bytearray(1), dlc=1, is_extended_id=True, is_rx=True, channel=channel)
+    except (IndexError, ValueError, UnicodeDecodeError):
+        pass
+    return None
+
+
+def test_the_compiled_line_parser_reads_every_line_as_the_plain_python_specification_does():
+    import math
+    import random
+
+    from firmware_io._psm_wire import socketcand_frames
+
+    rng = random.Random(7)
+    words = [b"<", b"frame", b"error", b"123", b"1F334455", b"0x1F", b"-7", b"1_F", b"zz", b"1.5", b"inf", b"nan",
+             b"1e3", b"-0", b"0011aabbCC", b"abc", b"\xff\xfe", b"", b"0" * 80, b"12\x0034"]
+    lines = [b"< frame 123 1.250000 0011AABB ", b"< error 1F334455 2.5 ", b"< frame 7FF 0.0 ", b" < hi "]
+    kinds, idents = [b"frame", b"error", b"frame", b"hi"], [b"123", b"7FF", b"1F334455", b"0x1F", b"-7", b"1_F", b"zz", b"1"]
+    stamps, datas = [b"1.5", b"inf", b"nan", b"1e3", b"-0", b"x", b"12\x0034"], [b"0011aabbCC", b"abc", b"\xff\xfe", b"", b"0" * 80]
+    for _ in range(3000):
+        if rng.random() < 0.2:  # anything
+            picked = [rng.choice(words) for _ in range(rng.randint(0, 7))]
+        else:  # a frame or error line with one part or none off
+            picked = [b"<", rng.choice(kinds), rng.choice(idents), rng.choice(stamps)]
+            picked += [rng.choice(datas)] * rng.randint(0, 1) + [b"extra"] * (rng.random() < 0.1)
+        lines.append(rng.choice([b" ", b"\t", b"\r\n", b"  "]).join(picked))
+    text = b">".join(lines) + b">< frame 123 3.0 00"
+    messages, rest, malformed = socketcand_frames(text, "psm1", can.Message, 512)
+    expected = [_reference_line(line, "psm1") for line in lines]
+    wanted = [m for m in expected if m is not None]
+    assert rest == b"< frame 123 3.0 00" and malformed == expected.count(None)
+    assert len(messages) == len(wanted) > 100
+    for got, want in zip(messages, wanted):
+        assert got.equals(want, timestamp_delta=None)
+        assert got.timestamp == want.timestamp or (math.isnan(got.timestamp) and math.isnan(want.timestamp))
+        assert (got.is_fd, got.is_rx, got.channel, got.dlc, got.is_error_frame) == \
+               (want.is_fd, want.is_rx, want.channel, want.dlc, want.is_error_frame)
+    _, rest, malformed = socketcand_frames(b"< frame 123 1.0 " + b"0" * 600, "psm1", can.Message, 512)
+    assert (rest, malformed) == (b"", 1)  # an unfinished line beyond the longest is dropped, counted
