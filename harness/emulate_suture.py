@@ -70,7 +70,8 @@ class WallClockSuture:
         R_world_hand = scene.T_world_camera[:3, :3] @ R_CAMERA_MASTER
         self.operator = SutureOperator(skill_level(skill), self.world, R_world_hand, scene.T_world_camera[:3, :3],
                                        scenario.controller.scale, task.throws_to_run(None), seed,
-                                       aligned_rotations(scene, joints), assisted=assisted)
+                                       aligned_rotations(scene, joints), assisted=assisted,
+                                       realigns=True)
         self._states: dict[int, Sigma7State] = self.operator.update(0.0, None)
         hands = {side: functools.partial(self._state, arm) for arm, (side, _) in PAIRS.items()}
         self.dvrk = EmulatedDvrk(ports, seed=seed, scene=scene, clock=clock, note=note, live=live, joints=joints,

@@ -172,7 +172,7 @@ def test_an_operator_whose_tool_stays_still_while_the_hand_travels_turns_the_wri
     from harness.suture.skill import skill_level
 
     operator = SutureOperator(skill_level("expert"), world, np.eye(3), np.eye(3), 0.3, 1, seed=1,
-                              hand_rotations={1: np.eye(3), 2: np.eye(3)})
+                              hand_rotations={1: np.eye(3), 2: np.eye(3)}, realigns=True)
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = rotation_about((0.0, 0.0, 1.0), math.radians(20.0)), [0.01, 0.02, 0.05]
     hand = operator.hands[1]
@@ -181,14 +181,15 @@ def test_an_operator_whose_tool_stays_still_while_the_hand_travels_turns_the_wri
     later = T.copy()
     if tool_moves:
         later[:3, 3] += [0.0, 0.001, 0.0]  # the tool followed (1 mm): nothing to mend
-    turned = operator._realign(2.0, _tool_view(later))
+    assert not operator._realign(2.0, _tool_view(later))  # 1 s still: not yet read as not following
+    turned = operator._realign(3.0, _tool_view(later))
     assert turned is (not tool_moves) and operator.realignments == int(not tool_moves)
     _, before = rotation_between(np.eye(3), T[:3, :3])
     assert math.degrees(before) == pytest.approx(20.0)
     angles = []
     for k in range(1, 6):  # later decisions, each once the last turn is done, the tool as still
-        operator._realign(2.0 + 3.0 * k, _tool_view(later))
-        angles.append(math.degrees(rotation_between(hand.rotation_at(5.0 + 3.0 * k), T[:3, :3])[1]))
+        operator._realign(3.0 + 3.0 * k, _tool_view(later))
+        angles.append(math.degrees(rotation_between(hand.rotation_at(6.0 + 3.0 * k), T[:3, :3])[1]))
     if tool_moves:
         assert operator.realignments == 0 and angles == pytest.approx([20.0] * 5)
     else:  # the turns go on while the tool stays still, and bring the wrist within the dVRK's 5 deg

@@ -33,7 +33,7 @@ PARTS = (
     ("whole tick", "tick", "tick"),
     ("camera render (process)", "render", "frame"),
     ("marker detection (worker)", "detect", "frame"),
-    ("recogniser forward pass (worker)", "forward", "window"),
+    ("recogniser: features, window, forward pass (worker)", "recognition", "sample"),
 )
 
 

@@ -93,7 +93,7 @@ class TickProfile:
     tick: list[float] = field(default_factory=list)  # the whole tick
     render: array = field(default_factory=lambda: array("d"))  # per frame drawn in the camera process
     detect: array = field(default_factory=lambda: array("d"))  # per frame tracked (worker thread or camera process)
-    forward: array = field(default_factory=lambda: array("d"))  # per forward pass of the recogniser (worker thread)
+    recognition: array = field(default_factory=lambda: array("d"))  # per 20 Hz sample the recogniser's worker took
 
     def add(self, masters: float, physics: float, controller: float) -> None:
         self.masters.append(masters)
@@ -113,7 +113,7 @@ class TickProfile:
         elif controller.vision is not None:
             self.detect = controller.vision.durations
         if controller.recognition is not None:
-            self.forward = controller.recognition.durations
+            self.recognition = controller.recognition.durations
 
 
 @dataclass

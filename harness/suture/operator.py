@@ -17,6 +17,10 @@ orientation pedal (C-IAC's needle-plane alignment) for the rest of Positioning a
 Push, and, since Positioning holds the height at the touching height, goes for the entry
 mark without stopping above it first. Nothing else in the
 model depends on the controller. `surgeme` is the ground truth of the current tick.
+`realigns` (emulate's operator, at wall clock) turns the wrist to a tool that does not
+follow (`_realign`); the lock-step runs leave it off, so that the recorded studies stay
+what their commands reproduce (in them a tool caught in a push stays still for seconds,
+and turning the wrist there changes a run: novice seed 2, traditional, 55.3 -> 60.7 s).
 A push that leaves the needle out of the tissue (the tip turned up past the hover height
 without entering at the mark) sends the operator back to that throw's Positioning.
 """
@@ -41,12 +45,14 @@ PULL_DIRECTION = np.array([0.0, 0.5, math.sqrt(0.75)])  # task frame: up and acr
 STAGE_SURGEME = {"position": Surgeme.POSITIONING, "push": Surgeme.PUSH, "pull": Surgeme.PULL,
                  "thread": Surgeme.OTHER, "handoff": Surgeme.HAND_OFF}
 THREAD_DIRECTION = np.array([0.2, 0.6, 0.77]) / np.linalg.norm([0.2, 0.6, 0.77])
-#: A tool that looks still (tip within STILL_TIP, turned less than STILL_TURN) while its hand
-#: travels NOT_FOLLOWING_TRAVEL (master frame) is read as not following: the controller
-#: holds the arm (after a master-link gap, say) until the wrist matches the tool again.
+#: A tool that looks still (tip within STILL_TIP, turned less than STILL_TURN) for
+#: NOT_FOLLOWING_FOR while its hand travels NOT_FOLLOWING_TRAVEL (master frame) is read as
+#: not following: the controller holds the arm (after a master-link gap, say) until the
+#: wrist matches the tool again.
 STILL_TIP = 2e-5  # m
 STILL_TURN = math.radians(0.2)
 NOT_FOLLOWING_TRAVEL = 2e-3  # m
+NOT_FOLLOWING_FOR = 2.0  # s
 
 
 @dataclass(frozen=True)
@@ -69,8 +75,8 @@ class SutureOperator:
 
     def __init__(self, skill: SutureSkill, world: SutureWorld, R_world_hand: np.ndarray, R_world_view: np.ndarray,
                  scale: float, throws: int, seed: int, hand_rotations: dict[int, np.ndarray],
-                 assisted: bool = False) -> None:
-        self.skill, self.world, self.assisted = skill, world, assisted
+                 assisted: bool = False, realigns: bool = False) -> None:
+        self.skill, self.world, self.assisted, self.realigns = skill, world, assisted, realigns
         self._up = world.T_world_task[:3, 2].copy()
         self.rng = np.random.default_rng(seed)
         self.display = Display(skill, R_world_view, self.rng)
@@ -84,8 +90,8 @@ class SutureOperator:
         self.done = False
         self.transitions: list[tuple[float, int, Surgeme]] = [(0.0, 1, Surgeme.POSITIONING)]
         self._ready = {1: 0.0, 2: 0.0}
-        #: per arm: the tool pose seen still, the hand's position then, whether turning to it
-        self._still: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}
+        #: per arm: the tool pose seen still, the hand's position and the time then, whether turning to it
+        self._still: dict[int, tuple[np.ndarray, np.ndarray, float, bool]] = {}
         self.realignments = 0
         self._next_decision = r.reaction_time
         self._enter(0.0)
@@ -131,7 +137,7 @@ class SutureOperator:
     def update(self, now: float, view: View | None) -> dict[int, object]:
         if not self.done and view is not None and now >= self._next_decision:
             self._next_decision = now + 0.5 * self.skill.reach.reaction_time
-            if not self._realign(now, view):
+            if not (self.realigns and self._realign(now, view)):
                 getattr(self, f"_{self.stage}")(now, view)
         return {arm: hand.state(now) for arm, hand in self.hands.items()}
 
@@ -143,16 +149,16 @@ class SutureOperator:
             T, travelled = view.T_world_tool[arm], hand.position_at(now)
             still = self._still.get(arm)
             if still is None or not _looks_still(still[0], T):
-                self._still[arm] = (T, travelled, False)
+                self._still[arm] = (T, travelled, now, False)
                 continue
-            _, start, turning = still
-            if not self._free(now, arm) or (
-                    not turning and float(np.linalg.norm(travelled - start)) < NOT_FOLLOWING_TRAVEL):
+            _, start, since, turning = still
+            if not self._free(now, arm) or not turning and (
+                    now - since < NOT_FOLLOWING_FOR or float(np.linalg.norm(travelled - start)) < NOT_FOLLOWING_TRAVEL):
                 continue
             seen = hand.R_hand_world @ self.display.rotation(now, T[:3, :3])
             axis, angle = rotation_between(hand.rotation_at(now), seen)
             self._reach(now, arm, np.zeros(3), first=not turning, axis=hand.R_world_hand @ axis, angle=angle)
-            self._still[arm] = (T, travelled, True)
+            self._still[arm] = (T, travelled, since, True)
             self.realignments += 1
             return True
         return False
