@@ -21,7 +21,7 @@ def test_the_suture_bench_has_the_keys_and_a_finite_table_for_every_part():
     assert all(table[label]["count"] == 3300 for label, _, per in PARTS if per == "tick")
     for label in ("camera render (process)", "marker detection (worker)"):
         assert table[label]["count"] >= 90 and math.isfinite(table[label]["median_us"])  # 30 Hz
-    assert table["recogniser: features, window, forward pass (worker)"]["count"] >= 1
+    assert table["recogniser job (worker)"]["count"] >= 1
     assert all(math.isfinite(row["total_s"]) and row["total_s"] >= 0 for row in table.values())
 
 

@@ -33,7 +33,7 @@ PARTS = (
     ("whole tick", "tick", "tick"),
     ("camera render (process)", "render", "frame"),
     ("marker detection (worker)", "detect", "frame"),
-    ("recogniser: features, window, forward pass (worker)", "recognition", "sample"),
+    ("recogniser job (worker)", "recognition", "sample"),  # features, window, forward pass
 )
 
 
