@@ -338,7 +338,15 @@ def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dic
         "vision_latency_p99_ms": None if latency is None else float(np.percentile(latency, 99) * 1e3),
         "recognition_steps": None if recognition is None else recognition.counters.steps,
         "recognition_steps_missed": None if recognition is None else recognition.counters.missed,
+        # the worker's jobs (features, window, forward pass): what a missed step waited for
+        "recognition_job_p99_ms": None if recognition is None else _p99_ms(recognition.durations),
+        "recognition_job_max_ms": None if recognition is None or not recognition.durations
+        else max(recognition.durations) * 1e3,
     }
+
+
+def _p99_ms(seconds: array) -> float | None:
+    return float(np.percentile(np.frombuffer(seconds, dtype=float), 99) * 1e3) if seconds else None
 
 
 def _task_report(figures: dict, timing: dict) -> list[str]:
