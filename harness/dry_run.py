@@ -326,7 +326,6 @@ def catch_up(controller: Controller, clock: Clock, most: float = CATCH_UP_FOR) -
 def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dict:
     """The real-time keys of issue 12, point 4 (`update_us` from `DryRun.figures`)."""
     vision, recognition = controller.vision, controller.recognition
-    latency = vision.counters.latency if vision is not None and vision.counters.latency else None
     return {
         "ticks": pacer.ticks,
         "overrun_fraction": pacer.overruns / pacer.ticks if pacer.ticks else None,
@@ -335,7 +334,7 @@ def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dic
         "vision_frames_received": None if vision is None else vision.counters.received,
         "vision_frames_processed": None if vision is None else vision.counters.processed,
         "vision_frames_dropped": None if vision is None else vision.counters.dropped,
-        "vision_latency_p99_ms": None if latency is None else float(np.percentile(latency, 99) * 1e3),
+        "vision_latency_p99_ms": None if vision is None else _p99_ms(vision.counters.latency),
         "recognition_steps": None if recognition is None else recognition.counters.steps,
         "recognition_steps_missed": None if recognition is None else recognition.counters.missed,
         # the worker's jobs (features, window, forward pass): what a missed step waited for
@@ -346,6 +345,7 @@ def timing_figures(pacer: Pacer, controller: Controller, update_us: dict) -> dic
 
 
 def _p99_ms(seconds: array) -> float | None:
+    """The 99th percentile of durations in s, in ms (None for none)."""
     return float(np.percentile(np.frombuffer(seconds, dtype=float), 99) * 1e3) if seconds else None
 
 

@@ -82,8 +82,8 @@ class Pacer:
 
     The interpreter's switch interval, how long a thread waiting for the GIL lets the
     holder run before it forces a hand-over, is switched twice a tick. Between ticks it is
-    `GIL_SLICE` instead of Python's 5 ms: a thread beside the loop (a worker, a server's
-    streaming thread) that runs Python holds the GIL that long before the waking loop
+    `GIL_SLICE` instead of Python's 5 ms: a thread beside the loop (a worker, a live
+    view's server) that runs Python holds the GIL that long before the waking loop
     thread gets it, which at 5 ms is five missed deadlines. During a tick it is
     `TICK_SLICE`: a worker that wants the GIL waits for the tick to end (the tick sleeps
     within a period) instead of forcing the loop's thread out every 0.2 ms and holding
@@ -292,8 +292,8 @@ class EmulatedDvrk:
                             else HANDS[hand](seed * 10 + arm, rotations[arm])) for arm, (side, _) in PAIRS.items()}
         self.hands = hands
         self.masters = {
-            side: RealtimeSigma7Service(self.hands[side], clock=self.clock, impairment=master_link,
-                                        port=getattr(ports, side), seed=seed * 10 + arm)
+            side: RealtimeSigma7Service(self.hands[side], impairment=master_link, port=getattr(ports, side),
+                                        seed=seed * 10 + arm)
             for arm, (side, _) in PAIRS.items()
         }
         self._sessions = dict.fromkeys(channels, 0)
@@ -308,7 +308,7 @@ class EmulatedDvrk:
         try:
             self.socketcand.start()
             for service in self.masters.values():
-                service.start(thread=False)  # stepped by `step`, on this loop's thread
+                service.start()  # then stepped by `step`, on this loop's thread
                 self._streaming.append(service)
         except OSError:
             self.close()
@@ -385,10 +385,7 @@ class EmulatedDvrk:
 
     def close(self) -> None:
         for service in self.masters.values():
-            if service in self._streaming:
-                service.stop()
-            else:
-                service.server.close()
+            service.stop()  # started or not
         self._streaming.clear()
         self.socketcand.close()
         for bus in self._device_buses:

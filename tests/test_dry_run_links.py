@@ -27,6 +27,7 @@ from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import RealtimeSigma7Service
 from harness.emulators.socketcand_server import Limits
 from harness.lockstep.rig import hand_state
+from test_sigma7_link import stepped
 
 CLI = [sys.executable, "-m", "harness.cli"]
 
@@ -61,26 +62,25 @@ def _streams(client, frames):
 def test_a_second_connection_to_a_master_is_refused_and_counted_while_the_first_keeps_its_stream():
     state = hand_state(np.zeros(3), np.zeros(3))
     service = RealtimeSigma7Service(lambda now: state, impairment=LinkImpairment(delay=0.0))
-    host, port = service.start()
-    first = Sigma7Client(host, port, MonotonicClock())
-    first.connect()
-    try:
-        assert _streams(first, 20)
-        second = socket.create_connection((host, port), timeout=2.0)
-        assert _closed_by_peer(second)
-        second.close()
-        assert service.server.refused == 1
-        assert _streams(first, 50)
-        assert first.connected and not first.decoder.rejected
-        first.close()  # the controller leaves: the next one is served, not refused
-        again = Sigma7Client(host, port, MonotonicClock())
-        again.connect()
-        assert _streams(again, 20)
-        again.close()
-        assert service.server.refused == 1
-    finally:
-        first.close()
-        service.stop()
+    with stepped(service) as (host, port):
+        first = Sigma7Client(host, port, MonotonicClock())
+        first.connect()
+        try:
+            assert _streams(first, 20)
+            second = socket.create_connection((host, port), timeout=2.0)
+            assert _closed_by_peer(second)
+            second.close()
+            assert service.server.refused == 1
+            assert _streams(first, 50)
+            assert first.connected and not first.decoder.rejected
+            first.close()  # the controller leaves: the next one is served, not refused
+            again = Sigma7Client(host, port, MonotonicClock())
+            again.connect()
+            assert _streams(again, 20)
+            again.close()
+            assert service.server.refused == 1
+        finally:
+            first.close()
 
 
 def test_controller_wide_overruns_are_reported_under_the_controllers_name():

@@ -1,9 +1,12 @@
 """Sigma7Client against EmulatedSigma7Server over real loopback TCP, in lock-step simulated time."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import socket
+import threading
 import time
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -230,18 +233,37 @@ def test_server_refuses_non_loopback_and_times_out_clearly():
     server.close()
 
 
-def test_realtime_service_streams_on_its_own_thread():
+@contextlib.contextmanager
+def stepped(service: RealtimeSigma7Service) -> Iterator[tuple[str, int]]:
+    """The service started and ticked every millisecond of the monotonic clock from a
+    thread, as emulate's loop steps it; stopped on the way out."""
+    address, stop, clock = service.start(), threading.Event(), MonotonicClock()
+
+    def loop() -> None:
+        while not stop.wait(0.001):
+            service.tick(clock.now())
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield address
+    finally:
+        stop.set()
+        thread.join()
+        service.stop()
+
+
+def test_realtime_service_streams_a_state_each_tick():
     sample = random_state(np.random.default_rng(5))
     service = RealtimeSigma7Service(lambda now: sample, impairment=LinkImpairment(delay=0.0))
-    host, port = service.start()
-    client = Sigma7Client(host, port, MonotonicClock())
-    client.connect()
-    deadline = time.monotonic() + 5.0  # a safety net only; nothing is asserted on time
-    while client.decoder.accepted < 20 and time.monotonic() < deadline:
-        client.poll()
-        time.sleep(0.001)
-    client.close()
-    service.stop()
+    with stepped(service) as (host, port):
+        client = Sigma7Client(host, port, MonotonicClock())
+        client.connect()
+        deadline = time.monotonic() + 5.0  # a safety net only; nothing is asserted on time
+        while client.decoder.accepted < 20 and time.monotonic() < deadline:
+            client.poll()
+            time.sleep(0.001)
+        client.close()
     assert client.decoder.accepted >= 20 and not client.decoder.rejected
     assert np.array_equal(client.latest.position, sample.position)
 

@@ -6,8 +6,8 @@ It stands where the lab's Force Dimension SDK bridge stands, so the controller's
 latency, jitter, loss, reordering, in simulated time); `pump(now)` writes whatever is due
 and collects the force frames the controller sent. `settle` / `settle_forces` then wait
 until the kernel has delivered every written byte, which makes a lock-step run bit-for-bit
-repeatable without any change to the client. `RealtimeSigma7Service` at the bottom is the
-only wall-clock code here: it serves `ciac-harness emulate` dry runs from its own thread.
+repeatable without any change to the client. `RealtimeSigma7Service` at the bottom serves
+`ciac-harness emulate` dry runs, stepped by emulate's 1 kHz loop on the monotonic clock.
 """
 from __future__ import annotations
 
@@ -16,14 +16,12 @@ import dataclasses
 import select
 import socket
 import struct
-import threading
 import time
 from typing import Callable
 
 import numpy as np
 
 from firmware_io._socket_io import queued
-from firmware_io.clock import Clock, MonotonicClock
 from firmware_io.sigma7 import (
     HELLO_SIZE,
     ForceCommand,
@@ -315,41 +313,26 @@ def settle_forces(client: Sigma7Client, server: EmulatedSigma7Server, timeout: f
 
 
 class RealtimeSigma7Service:
-    """Dry runs only (`ciac-harness emulate`): streams `hand(now)` at `rate_hz` of wall time.
+    """Dry runs only (`ciac-harness emulate`): streams `hand(now)` once per call of `tick`.
 
-    Runs the lock-step server on a monotonic clock, accepting a new controller whenever the
-    previous one leaves and refusing any other meanwhile. `tick(now)` is one period's work:
-    either from the service's own thread (`start()`) or from a caller's 1 kHz loop
-    (`start(thread=False)`, as `harness.emulate` steps both masters beside the PSMs: no
-    thread waiting for the GIL while the physics steps). Never use it in a scenario.
+    The lock-step server, accepting a new controller whenever the previous one leaves and
+    refusing any other meanwhile. The caller's 1 kHz loop calls `tick(now)` on the
+    monotonic clock (`harness.emulate` steps both masters beside the PSMs; a thread of the
+    service's own waited for the GIL while the physics stepped). Never use it in a scenario.
     """
 
     #: s a connecting controller's login may take (the one blocking step, once a session)
     LOGIN_TIMEOUT = 1.0
 
-    def __init__(self, hand: Callable[[float], Sigma7State], clock: Clock | None = None,
-                 rate_hz: float = 1000.0, impairment: LinkImpairment | None = None,
+    def __init__(self, hand: Callable[[float], Sigma7State], impairment: LinkImpairment | None = None,
                  port: int = 0, seed: int = 0, key: bytes | None = None) -> None:
-        if not rate_hz > 0:
-            raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         self.hand = hand
-        self.clock = clock or MonotonicClock()
-        self.period = 1.0 / rate_hz
         self.server = EmulatedSigma7Server(impairment, seed, port=port, key=key)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self, thread: bool = True) -> tuple[str, int]:
-        address = self.server.start()
-        if thread:
-            self._thread = threading.Thread(target=self._run, name="sigma7-emulator", daemon=True)
-            self._thread.start()
-        return address
+    def start(self) -> tuple[str, int]:
+        return self.server.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
         self.server.close()
 
     def tick(self, now: float) -> None:
@@ -365,11 +348,3 @@ class RealtimeSigma7Service:
         server.publish(now, self.hand(now))
         server.pump(now)
         server.refuse_others()
-
-    def _run(self) -> None:
-        next_tick = self.clock.now()
-        while not self._stop.is_set():
-            now = self.clock.now()
-            self.tick(now)
-            next_tick = max(next_tick + self.period, now)  # behind schedule: skip, don't burst
-            self._stop.wait(max(0.0, next_tick - self.clock.now()))
