@@ -118,8 +118,7 @@ def test_a_burst_of_64_byte_state_frames_decodes_whole_through_the_psm_codec(wor
         sent.append((seq, position, velocity))
     server.pump(1.0)
     longest = codec.state(65535, [-1e30] * 7, [-1e30] * 7)
-    longest.timestamp = 9_999_999_999.999999
-    assert len(frame_line(longest)) < 200  # python-can drops an unfinished message beyond 200 characters
+    assert len(frame_line(longest, 9_999_999_999.999999)) < 200  # python-can drops an unfinished message beyond 200 characters
     for seq, position, velocity in sent:
         msg = client.recv(timeout=2.0)
         assert len(msg.data) == 64 and not msg.is_fd  # python-can's parser sets no FD flag; the codec needs none

@@ -105,14 +105,12 @@ class PumpWork:
             setattr(self, f.name, max(getattr(self, f.name), getattr(other, f.name)))
 
 
-def frame_line(msg: can.Message, stamp: float | None = None) -> str:
-    """One bus frame as socketcand sends it in raw mode, stamped `stamp` (s; default the
-    message's own timestamp)."""
+def frame_line(msg: can.Message, stamp: float) -> str:
+    """One bus frame as socketcand sends it in raw mode, stamped `stamp` (s)."""
     ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-    stamp = f"{msg.timestamp if stamp is None else stamp:.6f}"
     if msg.is_error_frame:
-        return f"< error {ident} {stamp} >"
-    return f"< frame {ident} {stamp} {bytes(msg.data).hex().upper()} >"
+        return f"< error {ident} {stamp:.6f} >"
+    return f"< frame {ident} {stamp:.6f} {bytes(msg.data).hex().upper()} >"
 
 
 def _read_some(sock: socket.socket, limit: int) -> tuple[bytes, bool]:
