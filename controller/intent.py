@@ -30,11 +30,16 @@ checked) is called once per control period `dt`.
 The model is linear and time-invariant, so the covariance P and the gain K do not depend
 on the readings: from a reset they converge, and within about 50 ticks (150 for r = 1e-6)
 they stop changing bit for bit. From the tick after the posterior P came out equal to the
-one before, the filterpy backend steps with filterpy's own steady-state pair
-(`predict_steadystate`, `update_steadystate`), which apply the same x = F x and
-x = x + K (z - H x) with that same K and skip recomputing P, S, its inverse and K (about
-3/4 of a full step's cost). The states are the full filter's bit for bit
-(tests/test_intent.py steps a plain KalmanFilter alongside); a reset returns to full steps.
+one before, the filter is in steady state, and the filterpy backend then applies the
+steady-state equations of filterpy's `predict_steadystate` and `update_steadystate`,
+x = F x and x = x + K (z - H x), with the K filterpy converged to (the use filterpy's
+docstring gives them: run the full filter until K converges, then keep it). They are
+written out per axis in plain floats, since F, H and K are block-diagonal per axis (K's
+cross-axis entries come out exactly 0.0): filterpy's pair costs six small numpy products
+and copies, 36 us a tick at wall clock against emulate and over 90 us in the slowest 1 %
+of ticks (issue 12), for four multiply-adds an axis. The states are the full filter's bit
+for bit (tests/test_intent.py steps a plain KalmanFilter alongside); a reset returns to
+full steps.
 """
 from __future__ import annotations
 
@@ -126,7 +131,7 @@ class IntentEstimator:
             self._kf.x = np.zeros((6, 1))
             self._kf.x[0::2, 0] = x
             self._kf.P = np.eye(6) * self.p0
-            self._steady = False
+            self._x: list[float] | None = None  # the state in floats once steady (kf.x is left behind)
         else:
             self._tau = x
             self._rate = [0.0, 0.0, 0.0]
@@ -153,18 +158,33 @@ class IntentEstimator:
             self._scalar_step(z)
             tau, rate = self._tau, self._rate
             return [tau[0] + lead * rate[0], tau[1] + lead * rate[1], tau[2] + lead * rate[2]]
-        column = self._z
-        column[0, 0], column[1, 0], column[2, 0] = z
-        if self._steady:
-            kf.predict_steadystate()
-            kf.update_steadystate(column)
+        s = self._x
+        if s is not None:
+            self._steady_step(s, z)
         else:
+            column = self._z
+            column[0, 0], column[1, 0], column[2, 0] = z
             before = kf.P  # filterpy rebinds P to new arrays, so this stays the last posterior
             kf.predict()
             kf.update(column)
-            self._steady = bool(np.array_equal(kf.P, before))
-        s = kf.x.ravel().tolist()  # tau_x, rate_x, tau_y, rate_y, tau_z, rate_z
+            s = kf.x.ravel().tolist()  # tau_x, rate_x, tau_y, rate_y, tau_z, rate_z
+            if np.array_equal(kf.P, before):
+                K = kf.K
+                self._gain = [(float(K[2 * i, i]), float(K[2 * i + 1, i])) for i in range(3)]
+                self._x = s
         return [s[0] + lead * s[1], s[2] + lead * s[3], s[4] + lead * s[5]]
+
+    def _steady_step(self, s: list[float], z: list[float]) -> None:
+        """x = F x, then x = x + K (z - H x), per axis and in place: what filterpy's steady-state
+        pair computes, the same roundings (the products with F's, H's and K's zeros add
+        exact zeros)."""
+        dt = self.dt
+        for i, (k_tau, k_rate) in enumerate(self._gain):
+            rate = s[2 * i + 1]
+            tau = s[2 * i] + dt * rate
+            innovation = z[i] - tau
+            s[2 * i] = tau + k_tau * innovation
+            s[2 * i + 1] = rate + k_rate * innovation
 
     def _scalar_step(self, z: list[float]) -> None:
         dt, r = self.dt, self.r
@@ -185,21 +205,24 @@ class IntentEstimator:
     @property
     def steady(self) -> bool:
         """True once the filterpy backend steps with its converged gain (always False for scalar)."""
-        return self._kf is not None and self._steady
+        return self._kf is not None and self._x is not None
+
+    @property
+    def state(self) -> np.ndarray:
+        """The filter's state (tau_x, rate_x, tau_y, rate_y, tau_z, rate_z), shape (6,)."""
+        if self._kf is None:
+            return np.array([v for pair in zip(self._tau, self._rate) for v in pair])
+        return np.array(self._x) if self._x is not None else self._kf.x.ravel().copy()
 
     @property
     def target(self) -> np.ndarray:
         """The filtered target now (no lead)."""
-        if self._kf is not None:
-            return self._kf.x[0::2, 0].copy()
-        return np.array(self._tau)
+        return self.state[0::2]
 
     @property
     def rate(self) -> np.ndarray:
         """The filtered target rate (m/s)."""
-        if self._kf is not None:
-            return self._kf.x[1::2, 0].copy()
-        return np.array(self._rate)
+        return self.state[1::2]
 
     @property
     def estimate(self) -> np.ndarray:

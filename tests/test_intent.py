@@ -52,7 +52,7 @@ def test_filterpy_backend_equals_full_filterpy_steps_bit_for_bit() -> None:
             got = est.step(u.tolist(), x.tolist(), v.tolist()) if episode % 2 else est.update(u, x, v).tolist()
             plain.predict()
             plain.update((x + (u + L2 * v) / L1).reshape(3, 1))
-            assert np.array_equal(est._kf.x, plain.x)
+            assert np.array_equal(est.state, plain.x.ravel())
             assert got == (plain.x[0::2, 0] + lead * plain.x[1::2, 0]).tolist()
             steady_ticks += est.steady
         assert est.steady  # converged within each episode
