@@ -99,6 +99,17 @@ def test_samples_on_the_20hz_grid_when_called_every_millisecond(model):
         online.push(0.5, np.zeros(28))
 
 
+def test_a_tick_just_before_a_grid_point_takes_it_once(model):
+    """Wall-clock ticks land anywhere: one 0.5 us before the grid point 0.05 s takes that
+    slot, and the next tick, 1 ms later, is not due (the next slot is 0.10 s)."""
+    online = OnlineSurgemeClassifier(model)
+    assert online.take_slot(0.0)
+    assert online.take_slot(0.05 - 0.5e-6)
+    assert not online.take_slot(0.051)
+    assert not online.take_slot(0.0999)
+    assert online.take_slot(0.1)
+
+
 def test_non_finite_samples_are_counted_and_skipped(model):
     online = OnlineSurgemeClassifier(model)
     online.push(0.0, np.full(28, np.inf))

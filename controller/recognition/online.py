@@ -132,7 +132,10 @@ class OnlineSurgemeClassifier:
     def _schedule(self, now: float) -> None:
         if self._origin is None:
             self._origin = now
-        k = math.floor((now - self._origin) / self.period + _TOLERANCE) + 1
+        # the first grid point beyond now + the tolerance `due` allows, both in seconds: a tick
+        # up to _TOLERANCE s before a grid point takes that point, and the next tick must not
+        # take it again (at wall clock that was 1 to 2 % of samples, each a step 1 ms long)
+        k = math.floor((now + _TOLERANCE - self._origin) / self.period) + 1
         self._next_due = self._origin + k * self.period
 
 
