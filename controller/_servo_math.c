@@ -319,6 +319,31 @@ static PyObject *frame_rotation(PyObject *module, PyObject *const *args, Py_ssiz
     return array;
 }
 
+/* frame_pose(T, pose, p, R) -> 4x4 float64 array: `pose` with its position T[:3, :3] p + T[:3, 3]
+ * and, unless R is None, its rotation T[:3, :3] R (R a 3x3): frame_point and frame_rotation's
+ * formulas, written into a copy of the pose in one call. */
+static PyObject *frame_pose(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    State *st = state_of(module);
+    double T[16], P[16], p[3], R[9];
+    if (check_nargs(nargs, 4, "frame_pose(T, pose, p, R)") < 0) return NULL;
+    if (read_frame_and_vector(&st->np, args[0], args[2], T, p, "frame_pose") < 0) return NULL;
+    int shaped = read_doubles(&st->np, args[1], 4, 4, P);
+    if (shaped == 1) PyErr_SetString(PyExc_ValueError, "frame_pose needs a 4x4 pose");
+    if (shaped != 0) return NULL;
+    int rotate = args[3] != Py_None;
+    if (rotate) {
+        shaped = read_doubles(&st->np, args[3], 3, 3, R);
+        if (shaped == 1) PyErr_SetString(PyExc_ValueError, "frame_pose needs a 3x3 rotation or None");
+        if (shaped != 0) return NULL;
+    }
+    for (int i = 0; i < 3; i++) {
+        P[4 * i + 3] = T[4 * i] * p[0] + T[4 * i + 1] * p[1] + T[4 * i + 2] * p[2] + T[4 * i + 3];
+        for (int j = 0; rotate && j < 3; j++)
+            P[4 * i + j] = T[4 * i] * R[j] + T[4 * i + 1] * R[3 + j] + T[4 * i + 2] * R[6 + j];
+    }
+    return new_array(&st->np, st->shape_pose, P, 16);
+}
+
 static PyMethodDef methods[] = {
     {"teleop_target", (PyCFunction)(void (*)(void))teleop_target, METH_FASTCALL,
      "teleop_target(offset, gain, A, tail, position, rotation) -> 4x4 float64 array:\n"
@@ -345,6 +370,9 @@ static PyMethodDef methods[] = {
      "frame_vector(T, v) -> [x, y, z]: the vector v (3 values) rotated by the 4x4 transform T, T[:3, :3] v."},
     {"frame_rotation", (PyCFunction)(void (*)(void))frame_rotation, METH_FASTCALL,
      "frame_rotation(T, R) -> 3x3 float64 array T[:3, :3] R, R a 3x3 rotation or a 4x4 pose (its rotation)."},
+    {"frame_pose", (PyCFunction)(void (*)(void))frame_pose, METH_FASTCALL,
+     "frame_pose(T, pose, p, R) -> 4x4 float64 array: a copy of `pose` with its position frame_point(T, p)\n"
+     "and, unless R is None, its rotation frame_rotation(T, R)."},
     {"rotation_about", (PyCFunction)(void (*)(void))rotation_about, METH_FASTCALL,
      "rotation_about(axis, angle) -> 3x3 float64 array: the rotation by angle (rad) about the unit axis (Rodrigues)."},
     {"axis_angle", (PyCFunction)axis_angle, METH_O,

@@ -6,8 +6,9 @@ registration and the ChArUco board in the lab, from the scene in the harness), l
 `CiacBlender` blend it with the robot's target, and maps the result back. Only the tool
 position is blended; the orientation is the operator's unless the orientation pedal has
 C-IAC align the needle plane (Positioning and Push). The frame changes are the C leaves
-frame_point, frame_vector and frame_rotation (controller._servo_math): as numpy matrix
-products they were six calls a tick at a few microseconds each.
+frame_point, frame_vector, frame_rotation and frame_pose (controller._servo_math): as numpy
+matrix products and slice assignments they were several calls a tick at a few
+microseconds each.
 
 `next_trial(now)` is the experimenter's console of the paper's target-reaching study: it
 completes the current entry point and restarts the confidence (the linear ramp), so that
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from controller._servo_math import frame_point, frame_rotation, frame_vector
+from controller._servo_math import frame_point, frame_pose, frame_rotation, frame_vector
 from controller.ciac import CiacBlender
 from controller.surgeme import SurgemeSource
 from controller.teleop import TeleopMapping
@@ -87,11 +88,7 @@ class CiacAssistance:
             self._record["lambda"], self._record["lambda_axis"] = 0.0, [0.0, 0.0, 0.0]
             self._record["flags"].append("autonomy_off")
             return human
-        T = human.copy()
-        T[:3, 3] = frame_point(self.T_psm_task, out.target)
-        if out.orientation is not None:
-            T[:3, :3] = frame_rotation(self.T_psm_task, out.orientation)
-        return T
+        return frame_pose(self.T_psm_task, human, out.target, out.orientation)
 
     def record(self) -> dict[str, Any]:
         return self._record

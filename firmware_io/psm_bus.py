@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -61,7 +62,7 @@ class FaultReport:
 class Kinematics(Protocol):
     """Forward and inverse kinematics of the arm (the controller's kinematics module fits)."""
 
-    def forward(self, q: np.ndarray) -> np.ndarray: ...
+    def forward(self, q: Sequence[float]) -> np.ndarray: ...
 
     def inverse(self, pose: np.ndarray, q_seed: np.ndarray | None = None) -> np.ndarray: ...
 
@@ -232,10 +233,14 @@ class PsmClient:
         return self._setpoint
 
     def measured_cp(self) -> Pose:
-        """Tool-tip pose from the measured joints (encoders, so cable stretch and all)."""
+        """Tool-tip pose from the measured joints (encoders, so cable stretch and all); the
+        kinematics take the STATE frame's joints as they are (C-IAC asks every tick, and
+        `measured_js` builds two arrays and a JointState)."""
         forward = self._require_kinematics().forward
-        js = self.measured_js()
-        return Pose(forward(js.position), js.timestamp)
+        state = self._state
+        if state is None:
+            raise PsmNotReady(f"PSM{self.arm}: no joint state received yet")
+        return Pose(forward(state.position[:6]), self._state_time)
 
     def setpoint_cp(self) -> Pose:
         forward = self._require_kinematics().forward

@@ -60,6 +60,10 @@ class Buttons(enum.IntFlag):
 
 
 _ALL_BUTTONS = int(Buttons.GRIPPER | Buttons.CLUTCH | Buttons.ORIENTATION | Buttons.PRESENCE)
+# the bits as plain ints for the flag properties: IntFlag's `&` builds a Buttons through the
+# enum machinery, about 2 us a call, and C-IAC reads the orientation pedal every tick
+_GRIPPER, _CLUTCH, _ORIENTATION, _PRESENCE = (int(b) for b in (Buttons.GRIPPER, Buttons.CLUTCH, Buttons.ORIENTATION,
+                                                                Buttons.PRESENCE))
 
 
 class _ArrayEquality:
@@ -100,19 +104,19 @@ class Sigma7State(_ArrayEquality):
 
     @property
     def gripper_button(self) -> bool:
-        return bool(self.buttons & Buttons.GRIPPER)
+        return int(self.buttons) & _GRIPPER != 0
 
     @property
     def clutch(self) -> bool:
-        return bool(self.buttons & Buttons.CLUTCH)
+        return int(self.buttons) & _CLUTCH != 0
 
     @property
     def orientation_pedal(self) -> bool:
-        return bool(self.buttons & Buttons.ORIENTATION)
+        return int(self.buttons) & _ORIENTATION != 0
 
     @property
     def present(self) -> bool:
-        return bool(self.buttons & Buttons.PRESENCE)
+        return int(self.buttons) & _PRESENCE != 0
 
 
 @dataclass(frozen=True, eq=False, init=False)

@@ -1,7 +1,8 @@
 """C-IAC's compiled leaves (controller._servo_math): finite3, clip3 and toward3 against the Python
 they replaced, bit for bit, with the non-finite and misshapen cases; rotation_about and
 axis_angle against scipy and each other, on every branch; the frame changes against numpy's
-matrix products (to an ulp: the sums run left to right, BLAS's in its own order)."""
+matrix products (to an ulp: the sums run left to right, BLAS's in its own order), and
+frame_pose against frame_point and frame_rotation written into a copy, bit for bit."""
 import math
 import struct
 
@@ -13,6 +14,7 @@ from controller._servo_math import (
     clip3,
     finite3,
     frame_point,
+    frame_pose,
     frame_rotation,
     frame_vector,
     rotation_about,
@@ -151,3 +153,28 @@ def test_frame_changes_are_the_matrix_products_to_an_ulp():
         frame_vector(np.eye(4), [0.0, 0.0])
     with pytest.raises(ValueError, match="3x3 rotation or a 4x4"):
         frame_rotation(np.eye(4), np.eye(2))
+
+
+def test_frame_pose_is_frame_point_and_frame_rotation_written_into_a_copy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    for k in range(200):
+        T, pose = np.eye(4), np.eye(4)
+        T[:3, :3], T[:3, 3] = Rotation.random(random_state=k).as_matrix(), rng.normal(0, 0.2, 3)
+        pose[:3, :3], pose[:3, 3] = Rotation.random(random_state=900 + k).as_matrix(), rng.normal(0, 0.1, 3)
+        before = pose.copy()
+        p, R = rng.normal(0, 0.05, 3).tolist(), Rotation.random(random_state=1900 + k).as_matrix()
+        moved = frame_pose(T, pose, p, None)
+        assert moved.shape == (4, 4) and moved.dtype == np.float64 and moved is not pose
+        assert moved[:3, 3].tolist() == frame_point(T, p)
+        np.testing.assert_array_equal(moved[:3, :3], pose[:3, :3])
+        turned = frame_pose(T, pose, p, R)
+        np.testing.assert_array_equal(turned[:3, :3], frame_rotation(T, R))
+        assert turned[:3, 3].tolist() == frame_point(T, p)
+        np.testing.assert_array_equal(turned[3], [0.0, 0.0, 0.0, 1.0])
+        np.testing.assert_array_equal(pose, before)  # the operator's pose is left as it was
+    with pytest.raises(ValueError, match="4x4 pose"):
+        frame_pose(np.eye(4), np.eye(3), [0.0, 0.0, 0.0], None)
+    with pytest.raises(ValueError, match="3x3 rotation or None"):
+        frame_pose(np.eye(4), np.eye(4), [0.0, 0.0, 0.0], np.eye(4))
