@@ -7,7 +7,8 @@
  * to `Layout`, and `firmware_io.psm_limits` hands its tables to `JointLimits`.
  *
  * The socketcand client (`firmware_io.socketcand_bus`) turns the daemon's ASCII lines into
- * can.Message objects here too (`socketcand_frames`), with the same message builder.
+ * can.Message objects here too (`socketcand_frames`), with the same message builder, and
+ * writes its frames' `< send ... >` lines (`socketcand_send_line`).
  *
  * Floats are IEEE: float32 signals round to nearest, a value beyond float32 is written as
  * +-inf (as cantools writes it). Build with -O2 -ffp-contract=off: no fused multiply-add,
@@ -1021,9 +1022,57 @@ socketcand_frames(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     return Py_BuildValue("(NNl)", messages, PyBytes_FromStringAndSize(text + start, rest), malformed);
 }
 
+/* socketcand_send_line(ident, extended, length, data) -> bytes: the `< send ID LEN B0 B1 ... >`
+ * line python-can 4.6's socketcand client writes for a frame: ID in upper-case hex (8 digits
+ * extended, 3 standard, masked to 29 or 11 bits), LEN upper-case and the first LEN bytes of
+ * data lower-case, all unpadded but the ID (python-can's f-strings, at a tenth of their cost). */
+static PyObject *
+socketcand_send_line(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "socketcand_send_line(ident: int, extended: bool, length: int, data)");
+        return NULL;
+    }
+    unsigned long long ident = PyLong_AsUnsignedLongLongMask(args[0]);
+    int extended = PyObject_IsTrue(args[1]);
+    Py_ssize_t length = PyNumber_AsSsize_t(args[2], PyExc_OverflowError);
+    if ((ident == (unsigned long long)-1 || length == -1 || extended < 0) && PyErr_Occurred())
+        return NULL;
+    if (length < 0) {
+        PyErr_SetString(PyExc_ValueError, "socketcand_send_line: length must be >= 0");
+        return NULL;
+    }
+    Py_buffer data;
+    if (PyObject_GetBuffer(args[3], &data, PyBUF_SIMPLE) < 0)
+        return NULL;
+    Py_ssize_t n = length < data.len ? length : data.len;
+    char line[64 + 3 * 256];
+    if (n > 256)
+        n = 256;
+    int at = extended ? snprintf(line, 64, "< send %08llX %zX ", ident & 0x1FFFFFFFull, length)
+                      : snprintf(line, 64, "< send %03llX %zX ", ident & 0x7FFull, length);
+    static const char digits[] = "0123456789abcdef";
+    const unsigned char *bytes = (const unsigned char *)data.buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (i > 0)
+            line[at++] = ' ';
+        if (bytes[i] >= 16)
+            line[at++] = digits[bytes[i] >> 4];
+        line[at++] = digits[bytes[i] & 15];
+    }
+    PyBuffer_Release(&data);
+    line[at++] = ' ';
+    line[at++] = '>';
+    return PyBytes_FromStringAndSize(line, at);
+}
+
 static PyMethodDef module_methods[] = {
     {"message_copy", (PyCFunction)(void (*)(void))message_copy, METH_FASTCALL,
      "message_copy(msg, channel, is_rx) -> a new message like msg, with its own data, on channel."},
+    {"socketcand_send_line", (PyCFunction)(void (*)(void))socketcand_send_line, METH_FASTCALL,
+     "socketcand_send_line(ident, extended, length, data) -> bytes: the `< send ... >` line python-can's\n"
+     "socketcand client writes for a frame (the first `length` bytes of data)."},
     {"socketcand_frames", (PyCFunction)(void (*)(void))socketcand_frames, METH_FASTCALL,
      "socketcand_frames(text, channel, message_type, longest) -> (messages, rest, malformed): the frame and\n"
      "error lines of socketcand's raw mode in text; rest is the unfinished line (dropped, and counted\n"

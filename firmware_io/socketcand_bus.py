@@ -8,7 +8,8 @@ point where the tick hands the GIL to a worker (issue 12, point 5). This one rea
 everything the kernel holds with one non-blocking `recv` when its inbox is empty, parses
 the lines into messages in C (`firmware_io/_psm_wire.c`: the Python parse and
 `can.Message(...)` were about 8 us a frame at wall clock), and writes each frame with one
-`send`; both calls keep the GIL (firmware_io.socket_io).
+`send` of a line formatted in C too (python-can's f-strings and per-byte join were 5.6 us
+for a 64-byte setpoint frame here); both calls keep the GIL (firmware_io.socket_io).
 
 The bytes are python-can's: a frame goes out as python-can 4.6's client writes it
 (`< send ID LEN B0 B1 ... >`, LEN and bytes in unpadded hex; tests/test_socketcand_bus.py
@@ -35,12 +36,11 @@ from typing import Any
 import can
 from can.bus import LOG
 
-from firmware_io._psm_wire import socketcand_frames
+from firmware_io._psm_wire import socketcand_frames, socketcand_send_line
 from firmware_io.socket_io import SendQueue, read_available
 
 #: an unterminated line longer than this is garbage (a 64-byte frame's line is ~160 chars)
 _LONGEST_LINE = 512
-_HEX = [f"{value:x}" for value in range(256)]  # python-can's `{b:x}` of every byte
 
 
 class SocketcandBus(can.BusABC):
@@ -130,13 +130,8 @@ class SocketcandBus(can.BusABC):
     # --- sending --------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Write one frame as python-can's client does; `timeout` is ignored (the socket never blocks)."""
-        if msg.is_extended_id:
-            ident = f"{msg.arbitration_id & 0x1FFFFFFF:08X}"
-        else:
-            ident = f"{msg.arbitration_id & 0x7FF:03X}"
-        length = msg.dlc
-        hexed = " ".join([_HEX[value] for value in msg.data[:length]])
-        if not self._out.send(f"< send {ident} {length:X} {hexed} >".encode("ascii")):
+        line = socketcand_send_line(msg.arbitration_id, msg.is_extended_id, msg.dlc, msg.data)
+        if not self._out.send(line):
             problem = "the connection is closed" if not self._out.open else "its send backlog is full"
             raise can.CanOperationError(f"socketcand frame not sent: {problem}")
 

@@ -272,3 +272,24 @@ def test_the_compiled_line_parser_reads_every_line_as_the_plain_python_specifica
                (want.is_fd, want.is_rx, want.channel, want.dlc, want.is_error_frame)
     _, rest, malformed = socketcand_frames(b"< frame 123 1.0 " + b"0" * 600, "psm1", can.Message, 512)
     assert (rest, malformed) == (b"", 1)  # an unfinished line beyond the longest is dropped, counted
+
+
+def test_the_compiled_send_line_is_python_cans_f_string_for_every_frame():
+    """python-can 4.6's client writes f"< send {ident} {dlc:X} {hexed} >" (ident 08X extended,
+    03X standard, each byte {:x}); the C line equals it for random ids, lengths and data,
+    including data shorter than its dlc."""
+    import random
+
+    from firmware_io._psm_wire import socketcand_send_line
+
+    rng = random.Random(11)
+    for _ in range(3000):
+        extended = rng.random() < 0.5
+        ident = rng.getrandbits(32)
+        data = bytearray(rng.getrandbits(8) for _ in range(rng.choice([0, 1, 8, 12, 48, 64, rng.randint(0, 64)])))
+        length = len(data) if rng.random() < 0.9 else rng.randint(0, 70)
+        masked = f"{ident & 0x1FFFFFFF:08X}" if extended else f"{ident & 0x7FF:03X}"
+        hexed = " ".join(f"{b:x}" for b in data[:length])
+        assert socketcand_send_line(ident, extended, length, data) == f"< send {masked} {length:X} {hexed} >".encode()
+    with pytest.raises(ValueError, match="length"):
+        socketcand_send_line(0x123, False, -1, b"")
