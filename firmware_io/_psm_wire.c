@@ -1048,8 +1048,11 @@ socketcand_send_line(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     Py_ssize_t n = length < data.len ? length : data.len;
     char line[64 + 3 * 256];
-    if (n > 256)
-        n = 256;
+    if (n > 256) {  /* CAN FD carries at most 64 bytes */
+        PyBuffer_Release(&data);
+        PyErr_Format(PyExc_ValueError, "socketcand_send_line: %zd data bytes, a CAN frame has at most 64", n);
+        return NULL;
+    }
     int at = extended ? snprintf(line, 64, "< send %08llX %zX ", ident & 0x1FFFFFFFull, length)
                       : snprintf(line, 64, "< send %03llX %zX ", ident & 0x7FFull, length);
     static const char digits[] = "0123456789abcdef";

@@ -293,3 +293,5 @@ def test_the_compiled_send_line_is_python_cans_f_string_for_every_frame():
         assert socketcand_send_line(ident, extended, length, data) == f"< send {masked} {length:X} {hexed} >".encode()
     with pytest.raises(ValueError, match="length"):
         socketcand_send_line(0x123, False, -1, b"")
+    with pytest.raises(ValueError, match="at most 64"):
+        socketcand_send_line(0x123, False, 300, bytes(300))
