@@ -1047,8 +1047,8 @@ socketcand_send_line(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (PyObject_GetBuffer(args[3], &data, PyBUF_SIMPLE) < 0)
         return NULL;
     Py_ssize_t n = length < data.len ? length : data.len;
-    char line[64 + 3 * 256];
-    if (n > 256) {  /* CAN FD carries at most 64 bytes */
+    char line[64 + 3 * 64];  /* the ID and LEN words, then at most 64 bytes of "xx " */
+    if (n > 64) {  /* CAN FD carries at most 64 bytes */
         PyBuffer_Release(&data);
         PyErr_Format(PyExc_ValueError, "socketcand_send_line: %zd data bytes, a CAN frame has at most 64", n);
         return NULL;

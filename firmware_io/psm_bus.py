@@ -234,13 +234,10 @@ class PsmClient:
 
     def measured_cp(self) -> Pose:
         """Tool-tip pose from the measured joints (encoders, so cable stretch and all); the
-        kinematics take the STATE frame's joints as they are (C-IAC asks every tick, and
+        kinematics take `measured_jp`'s floats as they are (C-IAC asks every tick, and
         `measured_js` builds two arrays and a JointState)."""
         forward = self._require_kinematics().forward
-        state = self._state
-        if state is None:
-            raise PsmNotReady(f"PSM{self.arm}: no joint state received yet")
-        return Pose(forward(state.position[:6]), self._state_time)
+        return Pose(forward(self.measured_jp()[:6]), self._state_time)
 
     def setpoint_cp(self) -> Pose:
         forward = self._require_kinematics().forward

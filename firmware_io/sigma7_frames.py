@@ -62,8 +62,8 @@ class Buttons(enum.IntFlag):
 _ALL_BUTTONS = int(Buttons.GRIPPER | Buttons.CLUTCH | Buttons.ORIENTATION | Buttons.PRESENCE)
 # the bits as plain ints for the flag properties: IntFlag's `&` builds a Buttons through the
 # enum machinery, about 2 us a call, and C-IAC reads the orientation pedal every tick
-_GRIPPER, _CLUTCH, _ORIENTATION, _PRESENCE = (int(b) for b in (Buttons.GRIPPER, Buttons.CLUTCH, Buttons.ORIENTATION,
-                                                                Buttons.PRESENCE))
+_GRIPPER, _CLUTCH = int(Buttons.GRIPPER), int(Buttons.CLUTCH)
+_ORIENTATION, _PRESENCE = int(Buttons.ORIENTATION), int(Buttons.PRESENCE)
 
 
 class _ArrayEquality:

@@ -294,4 +294,4 @@ def test_the_compiled_send_line_is_python_cans_f_string_for_every_frame():
     with pytest.raises(ValueError, match="length"):
         socketcand_send_line(0x123, False, -1, b"")
     with pytest.raises(ValueError, match="at most 64"):
-        socketcand_send_line(0x123, False, 300, bytes(300))
+        socketcand_send_line(0x123, False, 65, bytes(65))
