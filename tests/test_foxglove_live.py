@@ -26,8 +26,9 @@ ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
 SUBPROTOCOL = "foxglove.sdk.v1"  # what the 0.30 server speaks (it refuses foxglove.websocket.v1)
 MESSAGE_DATA, TIME = 0x01, 0x02  # binary opcodes of the server
 #: what a target-reaching run with the endoscope streams
+#: a C-IAC run with the endoscope (the controller's tracker gives the vision and annotation topics)
 TOPICS = {"/tf", "/endoscope/image", "/endoscope/annotations", "/scene", "/log", "/events", "/endoscope/truth",
-          "/vision/psm1", "/operator/hand", "/master_right/state"} | {
+          "/vision/psm1", "/ciac/psm1", "/operator/hand", "/master_right/state"} | {
     f"/psm{arm}/{name}" for arm in (1, 2) for name in ("tool_world_truth", "true_js", "measured_js", "setpoint_js",
                                                        "supervisor")}
 
@@ -96,8 +97,8 @@ def test_a_websocket_client_subscribes_to_every_channel_of_a_live_run_and_receiv
     data["time_limit"] = 40.0  # longer than the test watches: the run is stopped once it has seen enough
     scenario = tmp_path / "long.yaml"
     scenario.write_text(yaml.safe_dump(data))
-    run = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", str(scenario), "--live", "0",
-                            "--out", str(tmp_path / "report")], env=ENV, stdout=subprocess.PIPE,
+    run = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", str(scenario), "--controller", "ciac",
+                            "--live", "0", "--out", str(tmp_path / "report")], env=ENV, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     try:
         line = run.stdout.readline()

@@ -145,11 +145,15 @@ def test_the_rigs_ciac_in_the_suture_holds_the_throws_and_the_needles_heights(mo
         assert (rig.controller.recogniser.post.alpha, rig.controller.recogniser.post.threshold) == (2.0 / 11, 0.8)
 
 
-def test_a_traditional_rig_has_no_ciac_and_a_scenario_the_bench_refuses_is_bad_input():
+def test_a_traditional_rig_has_no_ciac_nor_camera_and_a_scenario_the_bench_refuses_is_bad_input():
+    """Traditional teleoperation reads no marker: its controller gets no camera section, no
+    feed and no tracker, with the scenario's endoscope enabled all the same."""
     scenario = load_scenario("four-throw-suture")
+    assert scenario.endoscope.enabled
     assist, rig = _rig_ciac(scenario, SutureRun(scenario, 1, "traditional"))
     assert assist is None and rig.controller.assistance == {} and rig.bench.ciac is rig.bench.task is None
-    assert rig.controller.camera is not None and rig.controller.recogniser is None
+    assert rig.bench.camera is None and rig.frames is None
+    assert rig.controller.camera is None and rig.controller.vision is None and rig.controller.recogniser is None
     fast = scenario.model_copy(update={"ciac": scenario.ciac.model_copy(update={"turn_rate": 20.0})})
     with pytest.raises(BadInput, match=r"^scenario four-throw-suture: its bench: ciac.turn_rate: Input should be "
                                        r"less than or equal to 10, got 20.0$"):

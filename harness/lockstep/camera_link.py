@@ -70,16 +70,17 @@ class DelayedFrames:
 
 class LockstepCamera:
     """The endoscope in a lock-step run: renders when a frame is due, delivers it late on
-    the rig's `frames` (the controller's feed; the rig has them when the scenario's
-    endoscope is enabled). With `process`, the drawing and the controller's marker
-    tracking run in a worker process during the latency (`camera_process`: the same
-    results; inline in a job pool's worker); the rig's `close` stops it."""
+    the rig's `frames` (the controller's feed, when its controller reads the camera: C-IAC)
+    and to the recording. With `process` and a controller that reads it, the drawing and
+    the controller's marker tracking run in a worker process during the latency
+    (`camera_process`: the same results; inline in a job pool's worker); the rig's `close`
+    stops it."""
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None,
                  process: bool = False) -> None:
-        if rig.frames is None:
-            raise ValueError(f"scenario {scenario.name}: the endoscope is not enabled, the rig has no camera feed")
+        if not scenario.endoscope.enabled:
+            raise ValueError(f"scenario {scenario.name}: the endoscope is not enabled")
         self.endoscope = scenario_endoscope(scenario, seed)
         self.link = rig.frames
         self.scene = scenario.scene
@@ -88,7 +89,7 @@ class LockstepCamera:
         self.occluders = tuple(occluders)
         self.channels = channels  # records the rendered frames as images at its own rate
         self.worker: CameraWorker | None = None
-        if process and can_start():
+        if process and self.link is not None and can_start():
             camera = rig.controller.camera
             self.worker = CameraWorker(scenario, seed, camera.tracker, scenario.period)
             rig.resources.callback(self.worker.close)
@@ -101,7 +102,7 @@ class LockstepCamera:
             poses = ScenePoses.of_tools(self.scene, rig.T_world_tip(1), rig.T_world_tip(2))
             if self.worker is None:
                 rendered = self.endoscope.capture(now, poses, self.occluders)
-                if rendered.frame is not None:
+                if rendered.frame is not None and self.link is not None:
                     self.link.push(now, rendered.frame)
             else:
                 rendered = self._submit(now, poses)
@@ -110,7 +111,8 @@ class LockstepCamera:
                     self.channels.frame(now, rendered.frame)
                 if self.recorder is not None:
                     self.recorder.message("/endoscope/truth", now, asdict(rendered.truth))
-        self.link.pump(now)
+        if self.link is not None:
+            self.link.pump(now)
 
     def _submit(self, now: float, poses: ScenePoses) -> RenderedFrame | None:
         """Plan the frame here, put its stand-in on the link, have the worker draw (and track) it;

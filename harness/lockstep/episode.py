@@ -47,8 +47,10 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                     if recorder is not None else None)
         rig.profile = TickProfile() if profile else None
         occluders = task.reset(rig)
+        # the endoscope draws for the controller's feed (C-IAC) and for a recording, else not at all
         camera = (LockstepCamera(scenario, rig, seed, recorder, occluders=occluders, channels=channels,
-                                 process=camera_process) if scenario.endoscope.enabled else None)
+                                 process=camera_process)
+                  if scenario.endoscope.enabled and (rig.frames is not None or recorder is not None) else None)
         display: DelayLine[V] = DelayLine(LinkImpairment(delay=scenario.links.display_delay), seed=seed)
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen: V | None = None

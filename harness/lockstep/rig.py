@@ -128,7 +128,7 @@ class Rig:
     controller: Controller
     resources: ExitStack  # everything opened, the emulators included: `close` closes it
     bench: BenchConfig  # what the controller was built from
-    frames: DelayedFrames | None = None  # the endoscope's feed, with the scenario's endoscope
+    frames: DelayedFrames | None = None  # the controller's endoscope feed (C-IAC with the scenario's endoscope)
     impaired_buses: list[ImpairedBus] = field(default_factory=list)
     profile: TickProfile | None = None
 
@@ -177,8 +177,11 @@ def build_rig(
 
     The controller is built by `controller.system.build_system`, the path the lab takes with
     its own bench file: the bench names the emulators' addresses and the bus interface, and
-    adds the endoscope when the scenario has it (fed by `Rig.frames`) and what `task` asks
-    (C-IAC on the task's numbers, a recogniser; by default, traditional teleoperation).
+    adds what `task` asks (by default, traditional teleoperation): C-IAC on the task's numbers
+    with the endoscope when the scenario has it (fed by `Rig.frames`), a recogniser.
+    Traditional teleoperation reads no marker, so its controller gets no camera: a marker
+    tracker there would cost a third of a suture run's time and change no command (the
+    endoscope still draws its frames for a recording: `LockstepCamera`).
     Marker tracking and the forward pass run in worker threads whose results count at their
     arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
     """
@@ -209,8 +212,9 @@ def build_rig(
                                       T_camera_psm=in_camera(scenario, scene.T_world_psm(arm)))
         devices = BenchConfig(name=scenario.name, masters=masters, psms=psms, teleop=TeleopSettings(
             scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
-        # the task section only with C-IAC: nothing else in the controller reads it
-        bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model)
+        # the task and camera sections only with C-IAC: nothing else in the controller reads them
+        bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model,
+                               with_camera=task.ciac)
         frames = DelayedFrames(scenario.endoscope.latency, seed=seed) if bench.camera is not None else None
 
         def wrap_bus(arm: int, bus: can.BusABC) -> can.BusABC:

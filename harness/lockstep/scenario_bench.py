@@ -85,17 +85,17 @@ def _model_rate_hz(model: Path) -> float:
 def scenario_bench(
     scenario: ScenarioBase, devices: BenchConfig, task: TaskNumbers | None = None, ciac: bool = False,
     model: Path | None = None, model_rate_hz: float | None = None, camera_source: str = LOCKSTEP_SOURCE,
-    camera_api: str = "any", camera: CameraModel | None = None,
+    camera_api: str = "any", camera: CameraModel | None = None, with_camera: bool = True,
 ) -> BenchConfig:
     """`devices` (its masters, PSMs and teleoperation) with the sections `scenario` and the task describe.
 
-    The camera section comes with the scenario's endoscope (`camera`: its calibration, by
-    default `endoscope_model`'s); `task` with its numbers; `ciac`
+    The camera section comes with the scenario's endoscope unless `with_camera` is False
+    (`camera`: its calibration, by default `endoscope_model`'s); `task` with its numbers; `ciac`
     (which needs `task`) when asked; `recognition` with a model file (its rate read from the
     file unless given). BadInput naming the scenario and the field for numbers that a bench
     refuses (ranges of `controller.bench_sections`)."""
     sections: dict[str, Any] = {}
-    if scenario.endoscope.enabled:
+    if scenario.endoscope.enabled and with_camera:
         camera = camera if camera is not None else endoscope_model(scenario.endoscope)
         K = camera.K
         sections["camera"] = {
