@@ -63,8 +63,7 @@ drops to holding or None and is flagged.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -139,13 +138,13 @@ class CiacConfig(BaseModel):
         return self
 
 
-@dataclass(frozen=True)
-class CiacOutput:
-    """One tick's result: target (3,) in the task frame, orientation 3x3 or None, record."""
+class CiacOutput(NamedTuple):
+    """One tick's result: target (3,) in the task frame, orientation 3x3 or None, record
+    (a tuple, made every tick: a frozen dataclass's init costs three times as much)."""
 
     target: np.ndarray
     orientation: np.ndarray | None
-    record: dict[str, Any] = field(repr=False)
+    record: dict[str, Any]
 
 
 class CiacBlender:

@@ -61,8 +61,9 @@ class TeleopMapping:
                              master_rotation)
 
     def velocity(self, master_velocity: np.ndarray) -> np.ndarray:
-        """The tool velocity (PSM base frame) a master velocity asks for."""
-        return self._gain @ master_velocity
+        """The tool velocity (PSM base frame) a master velocity asks for (`.dot`: `@`'s BLAS
+        call and bits, without its dispatch cost; see controller.paradigms)."""
+        return self._gain.dot(master_velocity)
 
     @staticmethod
     def jaw(gripper_angle: float) -> float:

@@ -21,7 +21,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import can
 import numpy as np
@@ -43,9 +43,9 @@ class JointState:
     timestamp: float
 
 
-@dataclass(frozen=True, slots=True)
-class Pose:
-    """Tool-tip pose `T` (4x4) in the PSM base (RCM) frame, with the time of its joints."""
+class Pose(NamedTuple):
+    """Tool-tip pose `T` (4x4) in the PSM base (RCM) frame, with the time of its joints (a
+    tuple: C-IAC asks for one every tick, and a frozen dataclass costs three times as much)."""
 
     T: np.ndarray
     timestamp: float
