@@ -82,6 +82,20 @@ def test_a_recorded_endoscope_image_decodes_to_a_frame_the_tracker_finds_the_boa
     assert any(len(a["points"]) and len(a["points"][0]["points"]) == 24 for a in annotations)  # all ChArUco corners
 
 
+def test_a_traditional_run_records_the_endoscope_with_no_tracker_behind_it(tmp_path):
+    """Traditional teleoperation reads no marker: its controller has no camera, yet the
+    recording has the endoscope's frames (10 Hz) and truth (30 Hz), and no vision topics."""
+    scenario = load_scenario("target-reaching-camera").model_copy(update={"time_limit": 1.0})
+    run_scenario(scenario, seed=1, out_dir=tmp_path, controller="traditional")
+    back = read_recording(tmp_path / RECORDING)
+    counts = {topic: sum(m[0] == topic for m in back.messages)
+              for topic in ("/endoscope/image", "/endoscope/truth", "/vision/psm1", "/endoscope/annotations")}
+    assert 9 <= counts["/endoscope/image"] <= 11 and 29 <= counts["/endoscope/truth"] <= 31
+    assert counts["/vision/psm1"] == counts["/endoscope/annotations"] == 0
+    truth = [p for topic, _, p in back.messages if topic == "/endoscope/truth"]
+    assert max(t["board_hidden"] for t in truth) < 0.5  # the board shows in what was drawn
+
+
 def test_transforms_compose_to_the_ground_truth_tool_pose(reaching):
     _, path = reaching
     back = read_recording(path)
