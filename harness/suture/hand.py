@@ -43,6 +43,11 @@ class Motion:
     angle: float
     lever: np.ndarray
 
+    def __post_init__(self) -> None:
+        # plain-float copies for `at`: it runs up to three times a hand a tick (the motion and
+        # the other hand's leaks), where numpy's cost per call on a 3-vector dominated
+        object.__setattr__(self, "_floats", (self.p0.tolist(), self.displacement.tolist(), self.lever.tolist()))
+
     @property
     def end(self) -> float:
         return self.start + self.duration
@@ -50,20 +55,24 @@ class Motion:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity, rotation and angular velocity (hand base frame) at time t.
 
-        Plain floats where numpy's small-array calls would dominate (this runs at 1 kHz)."""
+        Per axis in plain floats, the same operations in the same order as the numpy
+        expressions p0 + s d + swung - l and rate (d + theta (a x swung)); the two 3x3
+        products stay numpy's (BLAS: `.dot`, the same call as `@`)."""
         s, rate = min_jerk_profile((t - self.start) / self.duration)
         rate /= self.duration
+        (px, py, pz), (dx, dy, dz), (lx, ly, lz) = self._floats
         if self.angle == 0.0:
-            return self.p0 + s * self.displacement, rate * self.displacement, self.R0, _ZERO
+            return (np.array((px + s * dx, py + s * dy, pz + s * dz)), np.array((rate * dx, rate * dy, rate * dz)),
+                    self.R0, _ZERO)
         R = rotation_about(self.axis, s * self.angle)
-        swung = R @ self.lever
+        sx, sy, sz = R.dot(self.lever).tolist()
         ax, ay, az = self.axis
-        sx, sy, sz = swung.tolist()
-        cross = np.array([ay * sz - az * sy, az * sx - ax * sz, ax * sy - ay * sx])
-        position = self.p0 + s * self.displacement + swung - self.lever
-        velocity = rate * (self.displacement + self.angle * cross)
-        w = rate * self.angle
-        return position, velocity, R @ self.R0, np.array([w * ax, w * ay, w * az])
+        angle = self.angle
+        position = np.array((px + s * dx + sx - lx, py + s * dy + sy - ly, pz + s * dz + sz - lz))
+        velocity = np.array((rate * (dx + angle * (ay * sz - az * sy)), rate * (dy + angle * (az * sx - ax * sz)),
+                             rate * (dz + angle * (ax * sy - ay * sx))))
+        w = rate * angle
+        return position, velocity, R.dot(self.R0), np.array((w * ax, w * ay, w * az))
 
 
 class Hand:
@@ -92,23 +101,27 @@ class Hand:
             self.position, _, self.rotation, _ = self.motion.at(now)
             if now >= self.motion.end:
                 self.motion = None
-        self.position = self.position + self._leaked(now, fold=True)
+        self.position = self.position + self._leaked(now, fold=True)[0]
 
     def leak(self, motion: Motion, fraction: float) -> None:
         """Bimanual coupling: `fraction` of the other hand's `motion` appears here, on its profile."""
         self._leaks.append([motion, fraction, np.zeros(3)])
 
-    def _leaked(self, now: float, fold: bool = False) -> np.ndarray:
-        total = np.zeros(3)
+    def _leaked(self, now: float, fold: bool = False) -> tuple[np.ndarray, np.ndarray | int]:
+        """The leaks' displacement not folded in yet, and their velocity (0 with no leak);
+        `fold` folds the displacement in and drops the finished leaks."""
+        total, velocity = np.zeros(3), 0
         for leak in self._leaks:
             motion, fraction, folded = leak
-            part = fraction * (motion.at(now)[0] - motion.p0) - folded
+            position, rate, _, _ = motion.at(now)
+            part = fraction * (position - motion.p0) - folded
             total = total + part
+            velocity = velocity + fraction * rate
             if fold:
                 leak[2] = folded + part
         if fold:
             self._leaks = [leak for leak in self._leaks if now < leak[0].end]
-        return total
+        return total, velocity
 
     def move(self, now: float, duration: float, displacement_world: np.ndarray,
              axis_world: np.ndarray | None = None, angle: float = 0.0, lever_world: np.ndarray | None = None) -> None:
@@ -160,11 +173,13 @@ class Hand:
             tremor_rate.append(amplitude * w * ratio * math.cos(angle))
         buttons = _PRESENT_ORIENTING if self.pedal else _PRESENT
         if self._leaks:
-            position = position + self._leaked(now)
-            velocity = velocity + sum(f * m.at(now)[1] for m, f, _ in self._leaks)
-        return Sigma7State(position=position + tremor, rotation=rotation,
-                           linear_velocity=velocity + tremor_rate, angular_velocity=omega,
-                           gripper_angle=self.gripper_at(now), gripper_velocity=0.0, buttons=buttons)
+            moved, rate = self._leaked(now)
+            position, velocity = position + moved, velocity + rate
+        (px, py, pz), (vx, vy, vz) = position.tolist(), velocity.tolist()
+        return Sigma7State(position=np.array((px + tremor[0], py + tremor[1], pz + tremor[2])), rotation=rotation,
+                           linear_velocity=np.array((vx + tremor_rate[0], vy + tremor_rate[1], vz + tremor_rate[2])),
+                           angular_velocity=omega, gripper_angle=self.gripper_at(now), gripper_velocity=0.0,
+                           buttons=buttons)
 
 
 def rotation_between(R_from: np.ndarray, R_to: np.ndarray) -> tuple[np.ndarray, float]:
