@@ -180,7 +180,7 @@ def build_rig(
     adds what `task` asks (by default, traditional teleoperation): C-IAC on the task's numbers
     with the endoscope when the scenario has it (fed by `Rig.frames`), a recogniser.
     Traditional teleoperation reads no marker, so its controller gets no camera: a marker
-    tracker there would cost a third of a suture run's time and change no command (the
+    tracker there took 38 % of a traditional suture run's time and changed no command (the
     endoscope still draws its frames for a recording: `LockstepCamera`).
     Marker tracking and the forward pass run in worker threads whose results count at their
     arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
