@@ -25,8 +25,7 @@ from harness.scenarios import scenario_path
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
 SUBPROTOCOL = "foxglove.sdk.v1"  # what the 0.30 server speaks (it refuses foxglove.websocket.v1)
 MESSAGE_DATA, TIME = 0x01, 0x02  # binary opcodes of the server
-#: what a target-reaching run with the endoscope streams
-#: a C-IAC run with the endoscope (the controller's tracker gives the vision and annotation topics)
+#: what a C-IAC target-reaching run with the endoscope streams (the controller's tracker gives the vision and annotation topics)
 TOPICS = {"/tf", "/endoscope/image", "/endoscope/annotations", "/scene", "/log", "/events", "/endoscope/truth",
           "/vision/psm1", "/ciac/psm1", "/operator/hand", "/master_right/state"} | {
     f"/psm{arm}/{name}" for arm in (1, 2) for name in ("tool_world_truth", "true_js", "measured_js", "setpoint_js",

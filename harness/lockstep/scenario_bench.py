@@ -90,7 +90,9 @@ def scenario_bench(
     """`devices` (its masters, PSMs and teleoperation) with the sections `scenario` and the task describe.
 
     The camera section comes with the scenario's endoscope unless `with_camera` is False
-    (`camera`: its calibration, by default `endoscope_model`'s); `task` with its numbers; `ciac`
+    (the lock-step rig's traditional teleoperation; the wall-clock emulate keeps it for both
+    controllers, whose dry runs count the frames) (`camera`: its calibration, by default
+    `endoscope_model`'s); `task` with its numbers; `ciac`
     (which needs `task`) when asked; `recognition` with a model file (its rate read from the
     file unless given). BadInput naming the scenario and the field for numbers that a bench
     refuses (ranges of `controller.bench_sections`)."""

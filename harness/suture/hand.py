@@ -16,7 +16,7 @@ folded into the next submovement's start.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,10 +42,11 @@ class Motion:
     axis: tuple[float, float, float]
     angle: float
     lever: np.ndarray
+    #: p0, displacement and lever as plain floats for `at`: it runs up to three times a hand a
+    #: tick (the motion and the other hand's leaks), where numpy's cost per call on a 3-vector dominated
+    _floats: tuple[list[float], list[float], list[float]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # plain-float copies for `at`: it runs up to three times a hand a tick (the motion and
-        # the other hand's leaks), where numpy's cost per call on a 3-vector dominated
         object.__setattr__(self, "_floats", (self.p0.tolist(), self.displacement.tolist(), self.lever.tolist()))
 
     @property
@@ -107,10 +108,10 @@ class Hand:
         """Bimanual coupling: `fraction` of the other hand's `motion` appears here, on its profile."""
         self._leaks.append([motion, fraction, np.zeros(3)])
 
-    def _leaked(self, now: float, fold: bool = False) -> tuple[np.ndarray, np.ndarray | int]:
-        """The leaks' displacement not folded in yet, and their velocity (0 with no leak);
-        `fold` folds the displacement in and drops the finished leaks."""
-        total, velocity = np.zeros(3), 0
+    def _leaked(self, now: float, fold: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The leaks' displacement not folded in yet, and their velocity; `fold` folds the
+        displacement in and drops the finished leaks."""
+        total, velocity = np.zeros(3), np.zeros(3)
         for leak in self._leaks:
             motion, fraction, folded = leak
             position, rate, _, _ = motion.at(now)
