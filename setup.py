@@ -9,4 +9,6 @@ setup(ext_modules=[
               extra_compile_args=CFLAGS),
     Extension("controller._servo_math", ["controller/_servo_math.c"], depends=["controller/_doubles.h"],
               extra_compile_args=CFLAGS),
+    Extension("harness.emulators._physics_step", ["harness/emulators/_physics_step.c"], extra_compile_args=CFLAGS,
+              extra_link_args=["-pthread"]),
 ])

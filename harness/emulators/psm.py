@@ -46,19 +46,32 @@ from firmware_io.psm_codec import BUS_JOINTS, CommandFrame, PsmCodec, SetpointFr
 from firmware_io.psm_limits import limit_violation, tracking_violation
 from harness.emulators.cable_stretch import CableStretch
 from harness.emulators.psm_urdf import EFFORT, TOOL_TIP_LINK, psm_urdf
+from harness.emulators import _physics_step
 from harness.emulators.pybullet_quiet import p
 from harness.scene import Scene
 
+#: s the world's step thread polls for the next step before it sleeps: a lock-step tick is
+#: 0.2-0.4 ms, and waking a sleeping thread on a virtual CPU costs tens of µs
+IDLE_SPIN = 0.0005
 _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 
 
 class PsmWorld:
-    """One pybullet DIRECT client with both arms fixed at `scene.T_world_psm(arm)`."""
+    """One pybullet DIRECT client with both arms fixed at `scene.T_world_psm(arm)`.
 
-    def __init__(self, scene: Scene | None = None, *, gravity: bool = True, timestep: float = 0.001) -> None:
+    With `step_beside` the world can step on a native thread while the caller goes on
+    (`start_step`, then `finish_step` before the next use of the world): the lock-step rig
+    runs the controller meanwhile. Otherwise (or if pybullet was imported before
+    `harness.emulators.pybullet_quiet`) `start_step` steps at once.
+    """
+
+    def __init__(self, scene: Scene | None = None, *, gravity: bool = True, timestep: float = 0.001,
+                 step_beside: bool = False) -> None:
         self.scene = scene or Scene()
         self.timestep = timestep
         self.client = p.connect(p.DIRECT)
+        handle = _physics_step.take_direct_handle()
+        self._stepper = _physics_step.Stepper(handle, IDLE_SPIN) if step_beside and handle is not None else None
         p.setTimeStep(timestep, physicsClientId=self.client)
         p.setGravity(0.0, 0.0, -9.81 if gravity else 0.0, physicsClientId=self.client)
         self.bodies: dict[int, int] = {}
@@ -91,7 +104,27 @@ class PsmWorld:
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
 
+    @property
+    def steps_beside(self) -> bool:
+        """Whether `start_step` returns before the step is done."""
+        return self._stepper is not None
+
+    def start_step(self) -> None:
+        """Step, on the world's thread if it has one: nothing may use the world until `finish_step`."""
+        if self._stepper is None:
+            p.stepSimulation(physicsClientId=self.client)
+        else:
+            self._stepper.start()
+
+    def finish_step(self) -> None:
+        """Wait for the step `start_step` began (at once if it stepped inline)."""
+        if self._stepper is not None:
+            self._stepper.finish()
+
     def close(self) -> None:
+        if self._stepper is not None:
+            self._stepper.close()
+            self._stepper = None
         if self.client >= 0:
             p.disconnect(physicsClientId=self.client)
             self.client = -1

@@ -34,7 +34,7 @@ from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
 from harness.exit_status import BadInput
 from harness.lockstep.camera_link import DelayedFrames
-from harness.lockstep.camera_process import CameraWorker
+from harness.lockstep.camera_process import CameraWorker, can_start
 from harness.lockstep.scenario_bench import TaskBench, in_camera, scenario_bench
 from harness.lockstep.settings import ScenarioBase
 
@@ -148,13 +148,18 @@ class Rig:
             bus.pump(now)
         for psm in self.emulated_psms.values():
             psm.update(now, period)
-        self.world.step()
+        world = self.world
+        world.start_step()  # the controller needs only the STATE frames sent before it
         for bus in self.impaired_buses:
             bus.pump(now)
         t2 = perf_counter() if profile else 0.0
-        self.controller.update(now, period)
+        try:
+            self.controller.update(now, period)
+        finally:
+            t3 = perf_counter() if profile else 0.0
+            world.finish_step()
         if profile:
-            profile.add(t1 - t0, t2 - t1, perf_counter() - t2)
+            profile.add(t1 - t0, t2 - t1 + perf_counter() - t3, t3 - t2)
 
     def T_world_tip(self, arm: int) -> np.ndarray:
         """Ground truth of the tool tip in the world (pybullet), for metrics and the display."""
@@ -163,6 +168,14 @@ class Rig:
     def close(self) -> None:
         """The controller (its clients, buses and workers' threads), then the emulators."""
         self.resources.close()
+
+
+def _second_core_free(scenario: ScenarioBase, task: TaskBench) -> bool:
+    """Whether the world may step on a thread of its own beside the controller: not in a job
+    pool's worker (the pool's runs fill the cores) nor with the controller's endoscope, whose
+    drawing and tracking take the second core (the step thread then waits its turn there:
+    a C-IAC suture ran at 1.3-1.4x with it against 1.9x without)."""
+    return can_start() and not (task.ciac and scenario.endoscope.enabled)
 
 
 def build_rig(
@@ -184,6 +197,8 @@ def build_rig(
     endoscope still draws its frames for a recording: `LockstepCamera`).
     Marker tracking and the forward pass run in worker threads whose results count at their
     arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
+    The world steps on a thread of its own while the controller runs when the second core
+    is free (`_second_core_free`): the same commands to the same world, so the same results.
     """
     clock = SimulatedClock()
     scene = scenario.scene
@@ -191,7 +206,7 @@ def build_rig(
     masters, psms = {}, {}
     run_id = next(_channel_ids)
     with ExitStack() as opened:  # closed in reverse: the controller, the servers and buses, the world
-        world = PsmWorld(scene)
+        world = PsmWorld(scene, step_beside=_second_core_free(scenario, task))
         opened.callback(world.close)
         for arm, (side, name) in PAIRS.items():
             channel = f"ciac-run{run_id}-psm{arm}"

@@ -1,0 +1,79 @@
+"""The PSM world's step on its own thread (harness/emulators/_physics_step.c) gives the inline step's results."""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import harness.lockstep.rig as rig_module
+from harness.emulators import _physics_step
+from harness.emulators.psm import PsmWorld
+from harness.emulators.pybullet_quiet import p
+from harness.reaching.runner import run_scenario
+from harness.scenarios import load_scenario
+
+TARGETS = [0.3, -0.2, 0.12, 0.4, -0.3, 0.2, 0.5]
+
+
+def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float, ...]]:
+    for arm in (1, 2):
+        p.setJointMotorControlArray(world.bodies[arm], world.joint_indices[arm], p.POSITION_CONTROL,
+                                    targetPositions=TARGETS, positionGains=[0.1] * 7, velocityGains=[1.0] * 7,
+                                    forces=[20.0] * 7, physicsClientId=world.client)
+    for _ in range(steps):
+        if beside:
+            world.start_step()
+            world.finish_step()
+        else:
+            world.step()
+    return [tuple(s[:2]) for arm in (1, 2)
+            for s in p.getJointStates(world.bodies[arm], world.joint_indices[arm], physicsClientId=world.client)]
+
+
+def test_the_thread_steps_the_world_bit_for_bit_as_pybullet_does():
+    with PsmWorld(step_beside=True) as threaded, PsmWorld() as inline:
+        assert threaded.steps_beside and not inline.steps_beside
+        moved = _joints_after(threaded, 300, beside=True)
+        assert moved == _joints_after(inline, 300, beside=False)
+    assert abs(moved[0][0]) > 0.05  # the arm did move towards its 0.3 rad target
+
+
+def test_a_step_must_be_finished_before_the_next_starts():
+    with PsmWorld(step_beside=True) as world:
+        world.start_step()
+        with pytest.raises(RuntimeError, match="not finished"):
+            world._stepper.start()
+        world.finish_step()
+        world.start_step()  # a finished step lets the next one start
+        world.finish_step()
+
+
+def test_a_stepper_needs_a_client_handle():
+    with pytest.raises(ValueError, match="null"):
+        _physics_step.Stepper(0)
+
+
+@pytest.mark.parametrize("beside", [True, False])
+def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, monkeypatch):
+    threaded = []
+    monkeypatch.setattr(rig_module, "_second_core_free", lambda scenario, task: beside)
+    original = rig_module.PsmWorld
+
+    def spy(*args, **kwargs):
+        world = original(*args, **kwargs)
+        threaded.append(world.steps_beside)
+        return world
+
+    monkeypatch.setattr(rig_module, "PsmWorld", spy)
+    scenario = load_scenario("target-reaching").model_copy(update={"time_limit": 2.0})
+    with tempfile.TemporaryDirectory() as out:
+        result = run_scenario(scenario, seed=1, out_dir=Path(out))
+    assert threaded == [beside]
+    assert result.commands == 3940
+    # the digest of the inline step (pybullet's stepSimulation), the same for both
+    assert result.command_digest == DIGEST_2S
+
+
+#: target-reaching, seed 1, 2 s, computed at b4880a2, before the world had a thread
+DIGEST_2S = "ad301a6431ef8f8f0332bc3fc25941220691e57f93f20e208cb401a984f05cad"
