@@ -3,8 +3,10 @@
 It runs one bundled scenario once with every link real: target reaching, or the four-throw
 suture with everything on (the endoscope at 30 Hz with the needle drawn, the classifier at
 20 Hz from a model file, the Beta confidence), with either controller. It gives the
-real-time factor, the controller's `update()` median and p99, the time spent in the PSM
-emulators and pybullet alone and the ratio of the whole run to it, and `parts`: where a
+real-time factor, the controller's `update()` median and p99, the time the PSM emulators
+and pybullet take on the tick's path and the ratio of the whole run to it (where the world
+steps on its own thread while the controller runs, `harness.lockstep.rig`, that is the
+arms' servo cycles and whatever of the step outlasts the update), and `parts`: where a
 tick goes, per part (median per tick or per job, and total s), the tick's own parts and the
 workers' jobs beside it (`PARTS`). Then the floor of the real parts alone
 (`harness.benchmarks.speed_floor`): loopback TCP, the joint buses and pybullet with no

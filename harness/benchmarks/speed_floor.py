@@ -6,8 +6,9 @@ encoded state frame each, read without blocking as `Sigma7Client` reads), the jo
 frames of both arms through python-can buses of the rig's interface (a setpoint down
 and a state up per arm), and the pybullet world with both PSMs (read the joints, command
 the motors, step). Whatever the harness's Python does on top can only add to it, so
-1 ms divided by the floor bounds the real-time factor any single-process lock-step run
-can reach on this machine.
+1 ms divided by the floor bounds the real-time factor of a lock-step run that does these
+parts one after the other on this machine (the rig's world steps beside the controller
+where the second core is free, which takes most of pybullet's part off the tick's path).
 """
 from __future__ import annotations
 

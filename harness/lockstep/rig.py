@@ -86,7 +86,7 @@ class TickProfile:
     the workers' time per job beside the tick (`workers`, when the run ends)."""
 
     masters: list[float] = field(default_factory=list)
-    physics: list[float] = field(default_factory=list)
+    physics: list[float] = field(default_factory=list)  # servo cycles and the step (beside: the wait for it)
     controller: list[float] = field(default_factory=list)
     camera: list[float] = field(default_factory=list)  # the camera's step (inline: drawing; else planning, sending)
     task: list[float] = field(default_factory=list)  # the operator's hands, the task's metrics and records
