@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -42,8 +43,10 @@ def test_the_thread_steps_the_world_bit_for_bit_as_pybullet_does():
 def test_a_step_must_be_finished_before_the_next_starts():
     with PsmWorld(step_beside=True) as world:
         world.start_step()
-        with pytest.raises(RuntimeError, match="not finished"):
-            world._stepper.start()
+        for _ in range(3):  # however long the step has been done, its `finish_step` comes first
+            with pytest.raises(RuntimeError, match="not finished"):
+                world.start_step()
+            time.sleep(0.001)
         world.finish_step()
         world.start_step()  # a finished step lets the next one start
         world.finish_step()

@@ -92,6 +92,7 @@ typedef struct {
     int pending;  /* a step asked for and not yet taken */
     int busy;     /* a step asked for and not yet done */
     int stop;
+    int unfinished;  /* started and not yet finished by the caller (kept under the GIL) */
     double idle_spin;  /* s the thread polls for the next step before it sleeps */
 } Stepper;
 
@@ -165,29 +166,27 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
     return 0;
 }
 
-static PyObject *Stepper_finish(Stepper *s, PyObject *unused);
 
 static PyObject *Stepper_start(Stepper *s, PyObject *unused) {
     if (!s->running || s->stop) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper.start: closed");
         return NULL;
     }
-    pthread_mutex_lock(&s->lock);
-    int busy = s->busy;
-    if (!busy) {
-        __atomic_store_n(&s->busy, 1, __ATOMIC_RELAXED);
-        __atomic_store_n(&s->pending, 1, __ATOMIC_RELEASE);
-        pthread_cond_broadcast(&s->wake);
-    }
-    pthread_mutex_unlock(&s->lock);
-    if (busy) {
+    if (s->unfinished) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper.start: the last step was not finished");
         return NULL;
     }
+    s->unfinished = 1;
+    pthread_mutex_lock(&s->lock);
+    __atomic_store_n(&s->busy, 1, __ATOMIC_RELAXED);
+    __atomic_store_n(&s->pending, 1, __ATOMIC_RELEASE);
+    pthread_cond_broadcast(&s->wake);
+    pthread_mutex_unlock(&s->lock);
     Py_RETURN_NONE;
 }
 
 static PyObject *Stepper_finish(Stepper *s, PyObject *unused) {
+    s->unfinished = 0;
     if (!s->running || spin_until(&s->busy, 0, FINISH_SPIN))  /* the step is about done: no sleep and wake */
         Py_RETURN_NONE;
     Py_BEGIN_ALLOW_THREADS
