@@ -18,8 +18,9 @@
  * Python API:
  *   bind(pybullet_path) -> bool          resolve pybullet's functions; True if its connect is ours
  *   take_direct_handle() -> int | None   the handle of the DIRECT client made last (once)
- *   Stepper(handle)                      .start(): step on the thread; .finish(): wait for it
- *                                        (GIL released); .close(): end the thread
+ *   Stepper(handle, idle_spin=0.0)       .start(): step on the thread; .finish(): wait for it
+ *                                        (GIL released); .close(): end the thread; between steps
+ *                                        the thread polls `idle_spin` s before it sleeps
  * While a step runs nothing else may use that pybullet client: `finish` comes first.
  */
 #define PY_SSIZE_T_CLEAN
@@ -96,6 +97,14 @@ typedef struct {
     double idle_spin;  /* s the thread polls for the next step before it sleeps */
 } Stepper;
 
+static inline void cpu_relax(void) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    __asm__ __volatile__("yield");
+#endif
+}
+
 static double seconds(void) {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
@@ -112,7 +121,7 @@ static int spin_until(int *flag, int want, double budget) {
             return 1;
         if ((i & 63) == 63 && seconds() > end)
             return 0;
-        __builtin_ia32_pause();
+        cpu_relax();
     }
 }
 
@@ -143,6 +152,10 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
     double idle_spin = 0.0;
     if (!PyArg_ParseTuple(args, "O!|d:Stepper", &PyLong_Type, &handle, &idle_spin))
         return -1;
+    if (s->running) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper: already started");
+        return -1;
+    }
     s->idle_spin = idle_spin;
     if (init_step == NULL) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper: bind() was not called");
@@ -154,8 +167,6 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
             PyErr_SetString(PyExc_ValueError, "Stepper: a null client handle");
         return -1;
     }
-    if (s->running)
-        return 0;
     pthread_mutex_init(&s->lock, NULL);
     pthread_cond_init(&s->wake, NULL);
     if (pthread_create(&s->thread, NULL, serve, s) != 0) {
@@ -165,7 +176,6 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
     s->running = 1;
     return 0;
 }
-
 
 static PyObject *Stepper_start(Stepper *s, PyObject *unused) {
     if (!s->running || s->stop) {

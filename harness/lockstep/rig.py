@@ -174,7 +174,7 @@ def _second_core_free(scenario: ScenarioBase, task: TaskBench) -> bool:
     """Whether the world may step on a thread of its own beside the controller: not in a job
     pool's worker (the pool's runs fill the cores) nor with the controller's endoscope, whose
     drawing and tracking take the second core (the step thread then waits its turn there:
-    a C-IAC suture ran at 1.3-1.4x with it against 1.9x without)."""
+    a C-IAC suture ran at 1.3-1.5x with it against 1.7-1.9x without, in alternating runs)."""
     return can_start() and not (task.ciac and scenario.endoscope.enabled)
 
 
