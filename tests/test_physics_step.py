@@ -80,3 +80,14 @@ def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, mo
 
 #: target-reaching, seed 1, 2 s, computed at b4880a2, before the world had a thread
 DIGEST_2S = "ad301a6431ef8f8f0332bc3fc25941220691e57f93f20e208cb401a984f05cad"
+
+
+def test_a_job_pools_worker_and_the_c_iac_camera_keep_the_step_inline(monkeypatch):
+    reaching = load_scenario("target-reaching")
+    camera = load_scenario("target-reaching-camera")
+    traditional, ciac = rig_module.TaskBench(), rig_module.TaskBench(ciac=True)
+    assert rig_module._second_core_free(reaching, traditional)
+    assert rig_module._second_core_free(camera, traditional)  # the endoscope draws only for a recording
+    assert not rig_module._second_core_free(camera, ciac)  # its drawing and tracking take the second core
+    monkeypatch.setattr(rig_module, "in_pool_worker", lambda: True)
+    assert not rig_module._second_core_free(reaching, traditional)

@@ -14,6 +14,20 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 
+_pool_worker = False
+
+
+def _mark_pool_worker() -> None:
+    global _pool_worker
+    _pool_worker = True
+
+
+def in_pool_worker() -> bool:
+    """Whether this process is a worker of `pool_outcomes`' pool, whose runs together fill the
+    cores (its workers are not daemonic, so `multiprocessing` cannot tell)."""
+    return _pool_worker
+
+
 def pool_outcomes(fn: Callable[[Any], Any], payloads: Sequence[Any],
                   processes: int) -> Iterator[tuple[int, Any, BaseException | None]]:
     """(index, result, None) or (index, None, error) for every payload, as each finishes."""
@@ -27,7 +41,7 @@ def pool_outcomes(fn: Callable[[Any], Any], payloads: Sequence[Any],
                 yield i, result, None
         return
     with ProcessPoolExecutor(max_workers=min(processes, len(payloads)),
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+                             mp_context=multiprocessing.get_context("spawn"), initializer=_mark_pool_worker) as pool:
         futures = {pool.submit(fn, payload): i for i, payload in enumerate(payloads)}
         for future in as_completed(futures):
             error = future.exception()

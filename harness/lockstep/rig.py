@@ -33,6 +33,7 @@ from harness.emulators.psm import EmulatedPsm, PsmWorld
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
 from harness.exit_status import BadInput
+from harness.jobs.pool import in_pool_worker
 from harness.lockstep.camera_link import DelayedFrames
 from harness.lockstep.camera_process import CameraWorker, can_start
 from harness.lockstep.scenario_bench import TaskBench, in_camera, scenario_bench
@@ -175,7 +176,7 @@ def _second_core_free(scenario: ScenarioBase, task: TaskBench) -> bool:
     pool's worker (the pool's runs fill the cores) nor with the controller's endoscope, whose
     drawing and tracking take the second core (the step thread then waits its turn there:
     a C-IAC suture ran at 1.3-1.5x with it against 1.7-1.9x without, in alternating runs)."""
-    return can_start() and not (task.ciac and scenario.endoscope.enabled)
+    return can_start() and not in_pool_worker() and not (task.ciac and scenario.endoscope.enabled)
 
 
 def build_rig(
