@@ -9,7 +9,7 @@ import pytest
 
 import harness.lockstep.rig as rig_module
 from harness.emulators import _physics_step
-from harness.emulators.psm import PsmWorld
+from harness.emulators.psm import IDLE_SPIN, PsmWorld
 from harness.emulators.pybullet_quiet import p
 from harness.reaching.runner import run_scenario
 from harness.scenarios import load_scenario
@@ -33,7 +33,7 @@ def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float
 
 
 def test_the_thread_steps_the_world_bit_for_bit_as_pybullet_does():
-    with PsmWorld(step_beside=True) as threaded, PsmWorld() as inline:
+    with PsmWorld(step_thread_spin=0.0) as threaded, PsmWorld() as inline:
         assert threaded.steps_beside and not inline.steps_beside
         moved = _joints_after(threaded, 300, beside=True)
         assert moved == _joints_after(inline, 300, beside=False)
@@ -41,7 +41,7 @@ def test_the_thread_steps_the_world_bit_for_bit_as_pybullet_does():
 
 
 def test_a_step_must_be_finished_before_the_next_starts():
-    with PsmWorld(step_beside=True) as world:
+    with PsmWorld(step_thread_spin=0.0) as world:
         world.start_step()
         for _ in range(3):  # however long the step has been done, its `finish_step` comes first
             with pytest.raises(RuntimeError, match="not finished"):
@@ -60,7 +60,7 @@ def test_a_stepper_needs_a_client_handle():
 @pytest.mark.parametrize("beside", [True, False])
 def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, monkeypatch):
     threaded = []
-    monkeypatch.setattr(rig_module, "_second_core_free", lambda scenario, task: beside)
+    monkeypatch.setattr(rig_module, "_step_thread_spin", lambda scenario, task: IDLE_SPIN if beside else None)
     original = rig_module.PsmWorld
 
     def spy(*args, **kwargs):
@@ -82,12 +82,12 @@ def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, mo
 DIGEST_2S = "ad301a6431ef8f8f0332bc3fc25941220691e57f93f20e208cb401a984f05cad"
 
 
-def test_a_job_pools_worker_and_the_c_iac_camera_keep_the_step_inline(monkeypatch):
+def test_a_job_pools_worker_steps_inline_and_the_c_iac_camera_gets_the_core_between_steps(monkeypatch):
     reaching = load_scenario("target-reaching")
     camera = load_scenario("target-reaching-camera")
     traditional, ciac = rig_module.TaskBench(), rig_module.TaskBench(ciac=True)
-    assert rig_module._second_core_free(reaching, traditional)
-    assert rig_module._second_core_free(camera, traditional)  # the endoscope draws only for a recording
-    assert not rig_module._second_core_free(camera, ciac)  # its drawing and tracking take the second core
+    assert rig_module._step_thread_spin(reaching, traditional) == IDLE_SPIN
+    assert rig_module._step_thread_spin(camera, traditional) == IDLE_SPIN  # the endoscope draws only for a recording
+    assert rig_module._step_thread_spin(camera, ciac) == 0.0  # the thread sleeps between steps
     monkeypatch.setattr(rig_module, "in_pool_worker", lambda: True)
-    assert not rig_module._second_core_free(reaching, traditional)
+    assert rig_module._step_thread_spin(reaching, traditional) is None

@@ -50,8 +50,9 @@ from harness.emulators import _physics_step
 from harness.emulators.pybullet_quiet import p
 from harness.scene import Scene
 
-#: s the world's step thread polls for the next step before it sleeps: a lock-step tick is
-#: 0.2-0.4 ms, and waking a sleeping thread on a virtual CPU costs tens of µs
+#: s a world's step thread may poll for the next step before it sleeps, where nothing else
+#: wants its core: a lock-step tick is 0.2-0.4 ms, and waking a sleeping thread on a virtual
+#: CPU costs tens of µs (the servo cycles and the wait for the step 73 -> 57 µs a tick)
 IDLE_SPIN = 0.0005
 _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 
@@ -59,19 +60,21 @@ _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 class PsmWorld:
     """One pybullet DIRECT client with both arms fixed at `scene.T_world_psm(arm)`.
 
-    With `step_beside` the world can step on a native thread while the caller goes on
-    (`start_step`, then `finish_step` before the next use of the world): the lock-step rig
-    runs the controller meanwhile. Otherwise (or if pybullet was imported before
+    With `step_thread_spin` (s, see `IDLE_SPIN`) the world can step on a native thread while
+    the caller goes on (`start_step`, then `finish_step` before the next use of the world):
+    the lock-step rig runs the controller meanwhile; between steps the thread polls that long
+    for the next one before it sleeps. Without it (or if pybullet was imported before
     `harness.emulators.pybullet_quiet`) `start_step` steps at once.
     """
 
     def __init__(self, scene: Scene | None = None, *, gravity: bool = True, timestep: float = 0.001,
-                 step_beside: bool = False) -> None:
+                 step_thread_spin: float | None = None) -> None:
         self.scene = scene or Scene()
         self.timestep = timestep
         self.client = p.connect(p.DIRECT)
         handle = _physics_step.take_direct_handle()
-        self._stepper = _physics_step.Stepper(handle, IDLE_SPIN) if step_beside and handle is not None else None
+        self._stepper = (_physics_step.Stepper(handle, step_thread_spin)
+                         if step_thread_spin is not None and handle is not None else None)
         p.setTimeStep(timestep, physicsClientId=self.client)
         p.setGravity(0.0, 0.0, -9.81 if gravity else 0.0, physicsClientId=self.client)
         self.bodies: dict[int, int] = {}

@@ -60,7 +60,7 @@ STAND_IN.flags.writeable = False
 FRESH, STALE, WHEN_READ, NEVER = "fresh", "stale", "when read", "never"
 #: drawn frames the child keeps for tracking when read or again (0.8 s at 30 Hz; frames in flight are a few)
 _KEPT = 24
-#: the child's niceness over the tick loop's
+#: the child's niceness over the tick loop's where the idle scheduling class is not to be had
 _NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
 _MARGIN = 1e-6
@@ -85,9 +85,14 @@ def _frozen(occluders: Sequence[Occluder | SceneOccluder]) -> list[Occluder | Sc
 
 def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: TrackerLimits, jobs: Connection,
            drawn: Connection, results: Connection) -> None:
-    """The child: draw every plan in order, track as each plan says, time both. It yields to the
-    tick loop on a shared core (nice): its work has the latency's slack, the tick has none."""
-    os.nice(_NICE)
+    """The child: draw every plan in order, track as each plan says, time both. It runs only
+    where a core would idle (SCHED_IDLE): its work has the latency's slack, the tick and the
+    world's step thread (`harness.lockstep.rig`) have none. With nice 5 instead, a step thread
+    woken beside it waited its turn: a C-IAC suture ran at 1.4-1.5x, at SCHED_IDLE 1.7-2.0x."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux
+        os.nice(_NICE)
     from harness.lockstep.camera_link import scenario_endoscope  # the module that imports this one
 
     endoscope, tracker = scenario_endoscope(scenario, seed), MarkerTracker(camera, limits)

@@ -29,7 +29,7 @@ from firmware_io.psm_bus import PsmClient
 from firmware_io.sigma7 import Buttons, Sigma7Client, Sigma7State
 from harness.emulators.can_link import ImpairedBus
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
-from harness.emulators.psm import EmulatedPsm, PsmWorld
+from harness.emulators.psm import IDLE_SPIN, EmulatedPsm, PsmWorld
 from harness.emulators.latency import LinkImpairment
 from harness.emulators.sigma7 import EmulatedSigma7Server, settle
 from harness.exit_status import BadInput
@@ -171,12 +171,15 @@ class Rig:
         self.resources.close()
 
 
-def _second_core_free(scenario: ScenarioBase, task: TaskBench) -> bool:
-    """Whether the world may step on a thread of its own beside the controller: not in a job
-    pool's worker (the pool's runs fill the cores) nor with the controller's endoscope, whose
-    drawing and tracking take the second core (the step thread then waits its turn there:
-    a C-IAC suture ran at 1.3-1.5x with it against 1.7-1.9x without, in alternating runs)."""
-    return can_start() and not in_pool_worker() and not (task.ciac and scenario.endoscope.enabled)
+def _step_thread_spin(scenario: ScenarioBase, task: TaskBench) -> float | None:
+    """How the world steps beside the controller (`PsmWorld`'s `step_thread_spin`): inline
+    (None) in a job pool's worker, whose runs fill the cores; else on a thread of its own,
+    polling between steps (`IDLE_SPIN`) unless the C-IAC camera's process wants that core
+    between steps (it draws and tracks at SCHED_IDLE: a C-IAC suture ran at 1.25-1.55x with
+    the thread polling, 1.73-2.00x with it sleeping, 1.36-1.44x stepping inline)."""
+    if in_pool_worker() or not can_start():
+        return None
+    return 0.0 if task.ciac and scenario.endoscope.enabled else IDLE_SPIN
 
 
 def build_rig(
@@ -198,8 +201,8 @@ def build_rig(
     endoscope still draws its frames for a recording: `LockstepCamera`).
     Marker tracking and the forward pass run in worker threads whose results count at their
     arrival time (`controller.workers.LOCKSTEP`): bit for bit what inline processing gives.
-    The world steps on a thread of its own while the controller runs when the second core
-    is free (`_second_core_free`): the same commands to the same world, so the same results.
+    The world steps on a thread of its own while the controller runs, except in a job pool's
+    worker (`_step_thread_spin`): the same commands to the same world, so the same results.
     """
     clock = SimulatedClock()
     scene = scenario.scene
@@ -207,7 +210,7 @@ def build_rig(
     masters, psms = {}, {}
     run_id = next(_channel_ids)
     with ExitStack() as opened:  # closed in reverse: the controller, the servers and buses, the world
-        world = PsmWorld(scene, step_beside=_second_core_free(scenario, task))
+        world = PsmWorld(scene, step_thread_spin=_step_thread_spin(scenario, task))
         opened.callback(world.close)
         for arm, (side, name) in PAIRS.items():
             channel = f"ciac-run{run_id}-psm{arm}"
