@@ -49,6 +49,7 @@ from controller.vision import MarkerTracker, TrackerLimits, TrackerMemory, Visio
 from firmware_io.endoscope import CameraModel, Frame
 from harness.emulators.endoscope import Occluder, RenderedFrame, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FramePlan
+from harness.jobs.pool import in_pool_worker
 
 if TYPE_CHECKING:
     from harness.lockstep.settings import ScenarioBase
@@ -84,14 +85,16 @@ def _frozen(occluders: Sequence[Occluder | SceneOccluder]) -> list[Occluder | Sc
 
 
 def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: TrackerLimits, jobs: Connection,
-           drawn: Connection, results: Connection) -> None:
-    """The child: draw every plan in order, track as each plan says, time both. It runs only
-    where a core would idle (SCHED_IDLE): its work has the latency's slack, the tick and the
-    world's step thread (`harness.lockstep.rig`) have none. With nice 5 instead, a step thread
-    woken beside it waited its turn: a C-IAC suture ran at 1.4-1.5x, at SCHED_IDLE 1.7-2.0x."""
-    try:
+           drawn: Connection, results: Connection, idle: bool) -> None:
+    """The child: draw every plan in order, track as each plan says, time both. Its work has
+    the latency's slack, the tick and the world's step thread (`harness.lockstep.rig`) have
+    none: it yields to them on a shared core, `idle` running only where a core would idle
+    (SCHED_IDLE; with nice 5 a step thread woken beside it waited its turn: a C-IAC suture ran
+    at 1.4-1.5x, at SCHED_IDLE 1.7-2.0x), else at nice 5 (a job pool's worker, which steps
+    its world inline: the suture study's C-IAC runs took 13 % longer with SCHED_IDLE)."""
+    if idle and hasattr(os, "SCHED_IDLE"):  # Linux: lowering one's own class needs no privilege
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):  # not Linux
+    else:
         os.nice(_NICE)
     from harness.lockstep.camera_link import scenario_endoscope  # the module that imports this one
 
@@ -156,7 +159,7 @@ class CameraWorker:
         drawn_out, drawn_in = context.Pipe(duplex=False)
         results_out, results_in = context.Pipe(duplex=False)
         self._process = context.Process(target=_serve, name="ciac-camera", daemon=True, args=(
-            scenario, seed, tracker.camera, tracker.limits, jobs_out, drawn_in, results_in))
+            scenario, seed, tracker.camera, tracker.limits, jobs_out, drawn_in, results_in, not in_pool_worker()))
         self._process.start()
         for end in (jobs_out, drawn_in, results_in):
             end.close()
