@@ -25,7 +25,9 @@ frames), the child's tracker goes back to its memory before that frame
 (`MarkerTracker.restore`), tracks what was really read, and from then on every frame is
 tracked when read: the results stay those of the inline tracker.
 
-A job pool's worker process (daemonic) cannot start it: there the camera runs inline.
+A daemonic process (a `multiprocessing.Pool` worker) cannot start it: there the camera runs
+inline. The study's pool (`harness.jobs.pool`, concurrent.futures) has workers that are not
+daemonic, so its C-IAC runs do start one, at nice 5.
 
 With a recording, the tick waits for each drawn frame (its truth and, for the image
 channel, its pixels) so that every message is written when it would be inline.
@@ -61,15 +63,15 @@ STAND_IN.flags.writeable = False
 FRESH, STALE, WHEN_READ, NEVER = "fresh", "stale", "when read", "never"
 #: drawn frames the child keeps for tracking when read or again (0.8 s at 30 Hz; frames in flight are a few)
 _KEPT = 24
-#: the child's niceness over the tick loop's where the idle scheduling class is not to be had
+#: the child's niceness over the tick loop's in a job pool's worker (or without SCHED_IDLE)
 _NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
 _MARGIN = 1e-6
 
 
 def can_start() -> bool:
-    """Whether this process may start the camera process: not from a daemonic one (a job pool's
-    worker), where the pool's runs already fill the cores and the camera stays inline."""
+    """Whether this process may start a worker process: not a daemonic one (a
+    `multiprocessing.Pool` worker), where the camera stays inline."""
     return not multiprocessing.current_process().daemon
 
 

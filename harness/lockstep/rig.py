@@ -177,7 +177,7 @@ def _step_thread_spin(scenario: ScenarioBase, task: TaskBench) -> float | None:
     polling between steps (`IDLE_SPIN`) unless the C-IAC camera's process wants that core
     between steps (it draws and tracks at SCHED_IDLE: a C-IAC suture ran at 1.25-1.55x with
     the thread polling, 1.73-2.00x with it sleeping, 1.36-1.44x stepping inline)."""
-    if in_pool_worker() or not can_start():
+    if in_pool_worker() or not can_start():  # either kind of pool
         return None
     return 0.0 if task.ciac and scenario.endoscope.enabled else IDLE_SPIN
 
