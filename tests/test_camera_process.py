@@ -7,13 +7,16 @@ worker keeps the camera inline."""
 from __future__ import annotations
 
 import multiprocessing
+import os
 
 import numpy as np
 
-from controller.vision import Refusal
+from controller.vision import MarkerTracker, Refusal, TrackerLimits
 from harness.emulators.endoscope_faults import EndoscopeFaults, FeedFault, RandomFeedFaults
 from harness.emulators.latency import LinkImpairment
 from harness.faults.camera_faults import LateFrames
+from harness.jobs.pool import in_pool_worker, pool_outcomes
+from harness.lockstep.camera_link import endoscope_model
 from harness.lockstep.camera_process import CameraWorker, can_start
 from harness.lockstep.episode import run_episode
 from harness.reaching.runner import ReachingRun
@@ -109,12 +112,33 @@ def _report(queue) -> None:
     queue.put(can_start())
 
 
-def test_a_job_pool_worker_keeps_the_camera_inline():
+def test_a_daemonic_process_keeps_the_camera_inline():
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
-    worker = context.Process(target=_report, args=(queue,), daemon=True)  # as the study's pool workers are
+    worker = context.Process(target=_report, args=(queue,), daemon=True)  # a multiprocessing.Pool worker is
     worker.start()
     try:
         assert queue.get(timeout=120) is False and can_start()
     finally:
         worker.join()
+
+
+def _in_pool(_: int) -> bool:
+    return in_pool_worker()
+
+
+def test_the_study_pools_workers_know_they_are_one_though_not_daemonic():
+    outcomes = sorted(pool_outcomes(_in_pool, [0, 1], processes=2))
+    assert [(i, result, error) for i, result, error in outcomes] == [(0, True, None), (1, True, None)]
+    assert not in_pool_worker()
+
+
+def test_the_camera_child_yields_its_core_outright_only_beside_a_step_thread():
+    scenario = load_scenario("target-reaching-camera")
+    tracker = MarkerTracker(endoscope_model(scenario.endoscope), TrackerLimits())
+    for idle, policy in ((True, os.SCHED_IDLE), (False, os.SCHED_OTHER)):
+        worker = CameraWorker(scenario, 1, tracker, scenario.period, idle=idle)  # returns once the child is ready
+        try:
+            assert os.sched_getscheduler(worker._process.pid) == policy
+        finally:
+            worker.close()

@@ -60,7 +60,7 @@ def test_a_stepper_needs_a_client_handle():
 @pytest.mark.parametrize("beside", [True, False])
 def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, monkeypatch):
     threaded = []
-    monkeypatch.setattr(rig_module, "_step_thread_spin", lambda scenario, task: IDLE_SPIN if beside else None)
+    monkeypatch.setattr(rig_module, "_step_thread_spin", lambda feeds_camera: IDLE_SPIN if beside else None)
     original = rig_module.PsmWorld
 
     def spy(*args, **kwargs):
@@ -82,12 +82,8 @@ def test_a_run_gives_the_same_commands_with_the_step_beside_or_inline(beside, mo
 DIGEST_2S = "ad301a6431ef8f8f0332bc3fc25941220691e57f93f20e208cb401a984f05cad"
 
 
-def test_a_job_pools_worker_steps_inline_and_the_c_iac_camera_gets_the_core_between_steps(monkeypatch):
-    reaching = load_scenario("target-reaching")
-    camera = load_scenario("target-reaching-camera")
-    traditional, ciac = rig_module.TaskBench(), rig_module.TaskBench(ciac=True)
-    assert rig_module._step_thread_spin(reaching, traditional) == IDLE_SPIN
-    assert rig_module._step_thread_spin(camera, traditional) == IDLE_SPIN  # the endoscope draws only for a recording
-    assert rig_module._step_thread_spin(camera, ciac) == 0.0  # the thread sleeps between steps
+def test_a_job_pools_worker_steps_inline_and_beside_the_camera_the_thread_sleeps_between_steps(monkeypatch):
+    assert rig_module._step_thread_spin(feeds_camera=False) == IDLE_SPIN
+    assert rig_module._step_thread_spin(feeds_camera=True) == 0.0  # the camera process takes the core between steps
     monkeypatch.setattr(rig_module, "in_pool_worker", lambda: True)
-    assert rig_module._step_thread_spin(reaching, traditional) is None
+    assert rig_module._step_thread_spin(feeds_camera=False) is None

@@ -7,8 +7,8 @@ frames of both arms through python-can buses of the rig's interface (a setpoint 
 and a state up per arm), and the pybullet world with both PSMs (read the joints, command
 the motors, step). Whatever the harness's Python does on top can only add to it, so
 1 ms divided by the floor bounds the real-time factor of a lock-step run that does these
-parts one after the other on this machine (the rig's world steps beside the controller
-where the second core is free, which takes most of pybullet's part off the tick's path).
+parts one after the other on this machine (outside a job pool's workers the rig's world
+steps beside the controller, which takes most of pybullet's part off the tick's path).
 """
 from __future__ import annotations
 

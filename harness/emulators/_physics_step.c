@@ -16,7 +16,7 @@
  * first), no handle is kept and the world steps inline, as before.
  *
  * Python API:
- *   bind(pybullet_path) -> bool          resolve pybullet's functions; True if its connect is ours
+ *   bind(pybullet_path)                  resolve pybullet's functions (ImportError if not there)
  *   take_direct_handle() -> int | None   the handle of the DIRECT client made last (once)
  *   Stepper(handle, idle_spin=0.0)       .start(): step on the thread; .finish(): wait for it
  *                                        (GIL released); .close(): end the thread; between steps
@@ -67,9 +67,7 @@ static PyObject *bind(PyObject *self, PyObject *arg) {
         PyErr_SetString(PyExc_ImportError, "pybullet's client functions were not found");
         return NULL;
     }
-    /* whether pybullet's own call reaches the function above */
-    void *seen = dlsym(RTLD_DEFAULT, "b3ConnectPhysicsDirect");
-    return PyBool_FromLong(seen == (void *)b3ConnectPhysicsDirect);
+    Py_RETURN_NONE;
 }
 
 static PyObject *take_direct_handle(PyObject *self, PyObject *unused) {
@@ -257,7 +255,7 @@ static PyTypeObject StepperType = {
 };
 
 static PyMethodDef methods[] = {
-    {"bind", bind, METH_O, "bind(pybullet_path) -> bool: resolve pybullet's functions; whether its connect is ours"},
+    {"bind", bind, METH_O, "bind(pybullet_path): resolve pybullet's functions"},
     {"take_direct_handle", take_direct_handle, METH_NOARGS,
      "take_direct_handle() -> int | None: the handle of the DIRECT client made last, once"},
     {NULL, NULL, 0, NULL},

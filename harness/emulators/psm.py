@@ -115,7 +115,7 @@ class PsmWorld:
     def start_step(self) -> None:
         """Step, on the world's thread if it has one: nothing may use the world until `finish_step`."""
         if self._stepper is None:
-            p.stepSimulation(physicsClientId=self.client)
+            self.step()
         else:
             self._stepper.start()
 

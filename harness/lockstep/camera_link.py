@@ -73,8 +73,8 @@ class LockstepCamera:
     the rig's `frames` (the controller's feed, when its controller reads the camera: C-IAC)
     and to the recording. With `process` and a controller that reads it, the drawing and
     the controller's marker tracking run in a worker process during the latency
-    (`camera_process`: the same results; inline in a job pool's worker); the rig's `close`
-    stops it."""
+    (`camera_process`: the same results; inline in a daemonic process), yielding its core to
+    the world's step thread when the rig has one; the rig's `close` stops it."""
 
     def __init__(self, scenario: ScenarioBase, rig: Rig, seed: int, recorder: Recorder | None = None,
                  occluders: Sequence[Occluder | SceneOccluder] = (), channels: RunChannels | None = None,
@@ -91,7 +91,7 @@ class LockstepCamera:
         self.worker: CameraWorker | None = None
         if process and self.link is not None and can_start():
             camera = rig.controller.camera
-            self.worker = CameraWorker(scenario, seed, camera.tracker, scenario.period)
+            self.worker = CameraWorker(scenario, seed, camera.tracker, scenario.period, idle=rig.world.steps_beside)
             rig.resources.callback(self.worker.close)
             rig.controller.camera = replace(camera, tracker=self.worker)
 

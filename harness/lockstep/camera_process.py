@@ -51,7 +51,6 @@ from controller.vision import MarkerTracker, TrackerLimits, TrackerMemory, Visio
 from firmware_io.endoscope import CameraModel, Frame
 from harness.emulators.endoscope import Occluder, RenderedFrame, SceneOccluder, ScenePoses
 from harness.emulators.endoscope_faults import FramePlan
-from harness.jobs.pool import in_pool_worker
 
 if TYPE_CHECKING:
     from harness.lockstep.settings import ScenarioBase
@@ -63,7 +62,7 @@ STAND_IN.flags.writeable = False
 FRESH, STALE, WHEN_READ, NEVER = "fresh", "stale", "when read", "never"
 #: drawn frames the child keeps for tracking when read or again (0.8 s at 30 Hz; frames in flight are a few)
 _KEPT = 24
-#: the child's niceness over the tick loop's in a job pool's worker (or without SCHED_IDLE)
+#: the child's niceness over the tick loop's beside a world stepping inline (or without SCHED_IDLE)
 _NICE = 5
 #: slack on staleness verdicts made ahead of the reading, s
 _MARGIN = 1e-6
@@ -90,10 +89,11 @@ def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: Track
            drawn: Connection, results: Connection, idle: bool) -> None:
     """The child: draw every plan in order, track as each plan says, time both. Its work has
     the latency's slack, the tick and the world's step thread (`harness.lockstep.rig`) have
-    none: it yields to them on a shared core, `idle` running only where a core would idle
-    (SCHED_IDLE; with nice 5 a step thread woken beside it waited its turn: a C-IAC suture ran
-    at 1.4-1.5x, at SCHED_IDLE 1.7-2.0x), else at nice 5 (a job pool's worker, which steps
-    its world inline: the suture study's C-IAC runs took 13 % longer with SCHED_IDLE)."""
+    none: it yields to them on a shared core, `idle` (beside a step thread) running only where
+    a core would idle (SCHED_IDLE; with nice 5 a step thread woken beside it waited its turn: a
+    C-IAC suture ran at 1.4-1.5x, at SCHED_IDLE 1.7-2.0x), else at nice 5 (a world stepping
+    inline, as in a job pool's worker: the suture study's C-IAC runs took 13 % longer with
+    SCHED_IDLE there)."""
     if idle and hasattr(os, "SCHED_IDLE"):  # Linux: lowering one's own class needs no privilege
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     else:
@@ -151,7 +151,9 @@ class CameraWorker:
     """The tick's side of the camera process: `submit` each planned frame, and the controller's
     vision worker calls `process` for each frame it reads (see the module docstring)."""
 
-    def __init__(self, scenario: ScenarioBase, seed: int, tracker: MarkerTracker, period: float) -> None:
+    def __init__(self, scenario: ScenarioBase, seed: int, tracker: MarkerTracker, period: float,
+                 idle: bool = False) -> None:
+        """`idle`: the child yields its core outright (SCHED_IDLE; see `_serve`)."""
         latency = scenario.endoscope.latency
         self._ahead = latency.jitter == 0.0 and latency.reorder == 0.0 and scenario.endoscope.camera.rate_hz * period < 0.5
         self.camera, self.limits = tracker.camera, tracker.limits  # what the run's channels read of a tracker
@@ -161,7 +163,7 @@ class CameraWorker:
         drawn_out, drawn_in = context.Pipe(duplex=False)
         results_out, results_in = context.Pipe(duplex=False)
         self._process = context.Process(target=_serve, name="ciac-camera", daemon=True, args=(
-            scenario, seed, tracker.camera, tracker.limits, jobs_out, drawn_in, results_in, not in_pool_worker()))
+            scenario, seed, tracker.camera, tracker.limits, jobs_out, drawn_in, results_in, idle))
         self._process.start()
         for end in (jobs_out, drawn_in, results_in):
             end.close()

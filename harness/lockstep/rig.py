@@ -171,15 +171,16 @@ class Rig:
         self.resources.close()
 
 
-def _step_thread_spin(scenario: ScenarioBase, task: TaskBench) -> float | None:
+def _step_thread_spin(feeds_camera: bool) -> float | None:
     """How the world steps beside the controller (`PsmWorld`'s `step_thread_spin`): inline
     (None) in a job pool's worker, whose runs fill the cores; else on a thread of its own,
-    polling between steps (`IDLE_SPIN`) unless the C-IAC camera's process wants that core
-    between steps (it draws and tracks at SCHED_IDLE: a C-IAC suture ran at 1.25-1.55x with
-    the thread polling, 1.73-2.00x with it sleeping, 1.36-1.44x stepping inline)."""
+    polling between steps (`IDLE_SPIN`) unless the controller reads the endoscope, whose
+    camera process wants that core between steps (it draws and tracks at SCHED_IDLE beside
+    the thread: a C-IAC suture ran at 1.25-1.55x with the thread polling, 1.73-2.00x with it
+    sleeping, 1.36-1.44x stepping inline)."""
     if in_pool_worker() or not can_start():  # either kind of pool
         return None
-    return 0.0 if task.ciac and scenario.endoscope.enabled else IDLE_SPIN
+    return 0.0 if feeds_camera else IDLE_SPIN
 
 
 def build_rig(
@@ -209,8 +210,9 @@ def build_rig(
     emulated, device_buses, impaired, servers = {}, [], [], {}
     masters, psms = {}, {}
     run_id = next(_channel_ids)
+    feeds_camera = task.ciac and scenario.endoscope.enabled  # only C-IAC reads the markers
     with ExitStack() as opened:  # closed in reverse: the controller, the servers and buses, the world
-        world = PsmWorld(scene, step_thread_spin=_step_thread_spin(scenario, task))
+        world = PsmWorld(scene, step_thread_spin=_step_thread_spin(feeds_camera))
         opened.callback(world.close)
         for arm, (side, name) in PAIRS.items():
             channel = f"ciac-run{run_id}-psm{arm}"
@@ -233,7 +235,7 @@ def build_rig(
             scale=scenario.controller.scale, heartbeat_timeout=scenario.controller.heartbeat_timeout))
         # the task and camera sections only with C-IAC: nothing else in the controller reads them
         bench = scenario_bench(scenario, devices, task.numbers if task.ciac else None, task.ciac, task.model,
-                               with_camera=task.ciac)
+                               with_camera=feeds_camera)
         frames = DelayedFrames(scenario.endoscope.latency, seed=seed) if bench.camera is not None else None
 
         def wrap_bus(arm: int, bus: can.BusABC) -> can.BusABC:

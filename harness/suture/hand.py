@@ -110,16 +110,17 @@ class Hand:
 
     def _leaked(self, now: float, fold: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The leaks' displacement not folded in yet, and their velocity; `fold` folds the
-        displacement in and drops the finished leaks."""
+        displacement in and drops the finished leaks (the velocity then stays zeros: unread)."""
         total, velocity = np.zeros(3), np.zeros(3)
         for leak in self._leaks:
             motion, fraction, folded = leak
             position, rate, _, _ = motion.at(now)
             part = fraction * (position - motion.p0) - folded
             total = total + part
-            velocity = velocity + fraction * rate
             if fold:
                 leak[2] = folded + part
+            else:
+                velocity = velocity + fraction * rate
         if fold:
             self._leaks = [leak for leak in self._leaks if now < leak[0].end]
         return total, velocity
