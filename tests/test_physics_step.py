@@ -54,7 +54,41 @@ def test_a_step_must_be_finished_before_the_next_starts():
 
 def test_a_stepper_needs_a_client_handle():
     with pytest.raises(ValueError, match="null"):
-        _physics_step.Stepper(0)
+        _physics_step.Stepper(0, ())
+
+
+@pytest.mark.parametrize("spin", [0.0, None])
+def test_the_world_reads_after_each_step_what_pybullet_reports(spin):
+    with PsmWorld(step_thread_spin=spin) as world:
+        _joints_after(world, 50, beside=True)
+        for arm in (1, 2):
+            body, joints = world.bodies[arm], world.joint_indices[arm]
+            states = p.getJointStates(body, joints, physicsClientId=world.client)
+            assert world.joint_states(arm) == tuple(tuple(s[k] for s in states) for k in (0, 1, 3))
+            frame = p.getLinkState(body, world.tool_tip_index[arm], computeForwardKinematics=True,
+                                   physicsClientId=world.client)[4:6]
+            assert world.tool_tip(arm) == frame
+        assert abs(world.joint_states(1)[0][0]) > 0.01 and abs(world.joint_states(1)[2][0]) > 0.0  # moved, under torque
+
+
+def test_a_reset_is_read_at_once_and_nothing_is_read_during_a_step():
+    with PsmWorld(step_thread_spin=0.0) as world:
+        world.reset_joints(2, [0.2, -0.1, 0.12, 0.0, 0.0, 0.0, 0.3])
+        assert world.joint_states(2)[0][:3] == (0.2, -0.1, 0.12)
+        world.start_step()
+        with pytest.raises(RuntimeError, match="under way"):
+            world.joint_states(2)
+        world.finish_step()
+        assert world.joint_states(2)[0][2] == pytest.approx(0.12, abs=1e-3)
+
+
+def test_a_stepper_refuses_a_body_the_world_lacks():
+    client = p.connect(p.DIRECT)  # an empty world
+    try:
+        with pytest.raises(ValueError, match="not in the world"):
+            _physics_step.Stepper(_physics_step.take_direct_handle(), [(0, (0, 1), 2)])
+    finally:
+        p.disconnect(physicsClientId=client)
 
 
 @pytest.mark.parametrize("beside", [True, False])

@@ -6,12 +6,12 @@ compares two independent readings of it, through pybullet's own link-state code.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 import pytest
 
 import controller.kinematics as kinematics
 from firmware_io.psm_limits import JAW_LIMITS, JOINT_LIMITS
 from harness.emulators.psm import PsmWorld
+from harness.emulators.pybullet_quiet import p
 from harness.emulators.psm_urdf import JAW_LINK, psm_urdf
 
 

@@ -13,31 +13,61 @@
  * (harness/emulators/pybullet_quiet.py), where its b3ConnectPhysicsDirect below is the one
  * pybullet's connect(DIRECT) calls through its PLT: it calls pybullet's own function,
  * keeps the handle it returns and returns it unchanged. Without that (pybullet imported
- * first), no handle is kept and the world steps inline, as before.
+ * first), no handle is kept and `PsmWorld` refuses to start, saying so.
+ *
+ * After each step the same code reads what the emulators read of the world before the next
+ * one: each watched body's joint states (position, velocity, applied motor torque: what
+ * pybullet's getJointStates reports) and one link's frame with forward kinematics (what
+ * getLinkState(..., computeForwardKinematics=True)[4:6] reports), one state request per
+ * body (b3RequestActualStateCommandInit, b3GetJointState, b3GetLinkState). The tick's
+ * thread then takes these numbers without a call into pybullet: 3-4 of them a tick.
  *
  * Python API:
  *   bind(pybullet_path)                  resolve pybullet's functions (ImportError if not there)
  *   take_direct_handle() -> int | None   the handle of the DIRECT client made last (once)
- *   Stepper(handle, idle_spin=0.0)       .start(): step on the thread; .finish(): wait for it
- *                                        (GIL released); .close(): end the thread; between steps
- *                                        the thread polls `idle_spin` s before it sleeps
+ *   Stepper(handle, watch, idle_spin=None)
+ *       watch: ((body, (joint, ...), link), ...), the bodies read after every step (slots 0..)
+ *       .start(): step and read, on the thread (idle_spin a float: between steps the thread
+ *                 polls that many s before it sleeps) or at once (idle_spin None)
+ *       .finish(): wait for it (GIL released); .refresh(): read again now (after a reset)
+ *       .joints(slot) -> (positions, velocities, motor torques); .link(slot) -> (xyz, xyzw)
+ *       .close(): end the thread
  * While a step runs nothing else may use that pybullet client: `finish` comes first.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <dlfcn.h>
 #include <pthread.h>
+#include <string.h>
 #include <time.h>
 
 typedef void *(*connect_fn)(void);
 typedef void *(*init_step_fn)(void *);
 typedef void *(*submit_fn)(void *, void *);
 typedef int (*can_submit_fn)(void *);
+typedef void *(*state_request_fn)(void *, int);
+typedef int (*state_flag_fn)(void *, int);
+
+/* pybullet's b3JointSensorState and b3LinkState (SharedMemoryPublic.h), as laid out there */
+typedef struct {
+    double position, velocity, reaction[6], motor_torque;
+} JointSensorState;
+typedef struct {
+    double com_position[3], com_orientation[4], inertial_position[3], inertial_orientation[4];
+    double frame_position[3], frame_orientation[4];
+    double linear_velocity[3], angular_velocity[3], aabb_min[3], aabb_max[3];
+} LinkState;
+typedef int (*joint_state_fn)(void *, void *, int, JointSensorState *);
+typedef int (*link_state_fn)(void *, void *, int, LinkState *);
 
 static connect_fn real_connect;
 static init_step_fn init_step;
 static submit_fn submit_and_wait;
 static can_submit_fn can_submit;
+static state_request_fn request_state;
+static state_flag_fn with_kinematics;
+static joint_state_fn joint_state;
+static link_state_fn link_state;
 static void *last_handle;
 
 /* What pybullet's connect(DIRECT) calls (see above). Before `bind` it cannot be reached:
@@ -61,8 +91,13 @@ static PyObject *bind(PyObject *self, PyObject *arg) {
     init_step = (init_step_fn)dlsym(library, "b3InitStepSimulationCommand");
     submit_and_wait = (submit_fn)dlsym(library, "b3SubmitClientCommandAndWaitStatus");
     can_submit = (can_submit_fn)dlsym(library, "b3CanSubmitCommand");
+    request_state = (state_request_fn)dlsym(library, "b3RequestActualStateCommandInit");
+    with_kinematics = (state_flag_fn)dlsym(library, "b3RequestActualStateCommandComputeForwardKinematics");
+    joint_state = (joint_state_fn)dlsym(library, "b3GetJointState");
+    link_state = (link_state_fn)dlsym(library, "b3GetLinkState");
     dlclose(library);  /* pybullet's module keeps it loaded */
-    if (!real_connect || !init_step || !submit_and_wait || !can_submit || real_connect == b3ConnectPhysicsDirect) {
+    if (!real_connect || !init_step || !submit_and_wait || !can_submit || !request_state || !with_kinematics ||
+        !joint_state || !link_state || real_connect == b3ConnectPhysicsDirect) {
         real_connect = NULL;
         PyErr_SetString(PyExc_ImportError, "pybullet's client functions were not found");
         return NULL;
@@ -80,6 +115,16 @@ static PyObject *take_direct_handle(PyObject *self, PyObject *unused) {
 
 /* s the tick's thread polls for a step to end before it sleeps (a step takes 40-80 us) */
 #define FINISH_SPIN 0.0005
+#define MAX_BODIES 4
+#define MAX_JOINTS 16
+
+/* One watched body: what is read of it after every step. */
+typedef struct {
+    int body, njoints, link;
+    int joints[MAX_JOINTS];
+    double position[MAX_JOINTS], velocity[MAX_JOINTS], torque[MAX_JOINTS];
+    double frame_position[3], frame_orientation[4];
+} Watched;
 
 typedef struct {
     PyObject_HEAD
@@ -87,12 +132,16 @@ typedef struct {
     pthread_t thread;
     pthread_mutex_t lock;
     pthread_cond_t wake;
-    int running;  /* the thread exists */
-    int pending;  /* a step asked for and not yet taken */
-    int busy;     /* a step asked for and not yet done */
+    int threaded;  /* steps on the thread (else at once, in `start`) */
+    int running;   /* the thread exists */
+    int pending;   /* a step asked for and not yet taken */
+    int busy;      /* a step asked for and not yet done */
     int stop;
     int unfinished;  /* started and not yet finished by the caller (kept under the GIL) */
+    int read_ok;     /* the last read found every joint and link (written before `busy` drops) */
     double idle_spin;  /* s the thread polls for the next step before it sleeps */
+    int nwatched;
+    Watched watched[MAX_BODIES];
 } Stepper;
 
 static inline void cpu_relax(void) {
@@ -123,6 +172,40 @@ static int spin_until(int *flag, int want, double budget) {
     }
 }
 
+/* Every watched body's joint states and link frame, as getJointStates and
+ * getLinkState(computeForwardKinematics=True) would report them now; whether all were found. */
+static int read_states(Stepper *s) {
+    for (int b = 0; b < s->nwatched; b++) {
+        Watched *w = &s->watched[b];
+        if (!can_submit(s->client))
+            return 0;
+        void *command = request_state(s->client, w->body);
+        with_kinematics(command, 1);
+        void *status = submit_and_wait(s->client, command);
+        for (int j = 0; j < w->njoints; j++) {
+            JointSensorState state;
+            if (!joint_state(s->client, status, w->joints[j], &state))
+                return 0;
+            w->position[j] = state.position;
+            w->velocity[j] = state.velocity;
+            w->torque[j] = state.motor_torque;
+        }
+        LinkState link;
+        if (!link_state(s->client, status, w->link, &link))
+            return 0;
+        memcpy(w->frame_position, link.frame_position, sizeof w->frame_position);
+        memcpy(w->frame_orientation, link.frame_orientation, sizeof w->frame_orientation);
+    }
+    return 1;
+}
+
+/* One step, as pybullet's stepSimulation does it, then the reads. */
+static void step_and_read(Stepper *s) {
+    if (can_submit(s->client))
+        submit_and_wait(s->client, init_step(s->client));
+    s->read_ok = read_states(s);
+}
+
 static void *serve(void *arg) {
     Stepper *s = (Stepper *)arg;
     for (;;) {
@@ -134,8 +217,7 @@ static void *serve(void *arg) {
             break;
         __atomic_store_n(&s->pending, 0, __ATOMIC_RELAXED);
         pthread_mutex_unlock(&s->lock);
-        if (can_submit(s->client))  /* as pybullet's stepSimulation does */
-            submit_and_wait(s->client, init_step(s->client));
+        step_and_read(s);
         pthread_mutex_lock(&s->lock);
         __atomic_store_n(&s->busy, 0, __ATOMIC_RELEASE);
         pthread_cond_broadcast(&s->wake);
@@ -145,26 +227,77 @@ static void *serve(void *arg) {
     return NULL;
 }
 
-static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
-    PyObject *handle;
-    double idle_spin = 0.0;
-    if (!PyArg_ParseTuple(args, "O!|d:Stepper", &PyLong_Type, &handle, &idle_spin))
+/* watch: ((body, (joint, ...), link), ...) */
+static int parse_watch(Stepper *s, PyObject *watch) {
+    PyObject *bodies = PySequence_Fast(watch, "Stepper: watch must be a sequence of (body, joints, link)");
+    if (bodies == NULL)
         return -1;
-    if (s->running) {
-        PyErr_SetString(PyExc_RuntimeError, "Stepper: already started");
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(bodies);
+    if (n > MAX_BODIES) {
+        PyErr_Format(PyExc_ValueError, "Stepper: at most %d watched bodies", MAX_BODIES);
+        Py_DECREF(bodies);
         return -1;
     }
-    s->idle_spin = idle_spin;
+    for (Py_ssize_t b = 0; b < n; b++) {
+        Watched *w = &s->watched[b];
+        PyObject *joints;
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(bodies, b), "iO!i:Stepper watch", &w->body, &PyTuple_Type,
+                              &joints, &w->link)) {
+            Py_DECREF(bodies);
+            return -1;
+        }
+        Py_ssize_t m = PyTuple_GET_SIZE(joints);
+        if (m > MAX_JOINTS) {
+            PyErr_Format(PyExc_ValueError, "Stepper: at most %d joints a body", MAX_JOINTS);
+            Py_DECREF(bodies);
+            return -1;
+        }
+        w->njoints = (int)m;
+        for (Py_ssize_t j = 0; j < m; j++) {
+            w->joints[j] = (int)PyLong_AsLong(PyTuple_GET_ITEM(joints, j));
+            if (w->joints[j] == -1 && PyErr_Occurred()) {
+                Py_DECREF(bodies);
+                return -1;
+            }
+        }
+    }
+    s->nwatched = (int)n;
+    Py_DECREF(bodies);
+    return 0;
+}
+
+static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
+    static char *keywords[] = {"handle", "watch", "idle_spin", NULL};
+    PyObject *handle, *watch, *spin = Py_None;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!O|O:Stepper", keywords, &PyLong_Type, &handle, &watch, &spin))
+        return -1;
+    if (s->client != NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper: already made");
+        return -1;
+    }
     if (init_step == NULL) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper: bind() was not called");
         return -1;
     }
-    s->client = PyLong_AsVoidPtr(handle);
-    if (s->client == NULL) {
+    void *client = PyLong_AsVoidPtr(handle);
+    if (client == NULL) {
         if (!PyErr_Occurred())
             PyErr_SetString(PyExc_ValueError, "Stepper: a null client handle");
         return -1;
     }
+    s->threaded = spin != Py_None;
+    s->idle_spin = s->threaded ? PyFloat_AsDouble(spin) : 0.0;
+    if (PyErr_Occurred() || parse_watch(s, watch) < 0)
+        return -1;
+    s->client = client;
+    s->read_ok = read_states(s);
+    if (!s->read_ok) {
+        s->client = NULL;
+        PyErr_SetString(PyExc_ValueError, "Stepper: a watched body, joint or link is not in the world");
+        return -1;
+    }
+    if (!s->threaded)
+        return 0;
     pthread_mutex_init(&s->lock, NULL);
     pthread_cond_init(&s->wake, NULL);
     if (pthread_create(&s->thread, NULL, serve, s) != 0) {
@@ -176,7 +309,7 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
 }
 
 static PyObject *Stepper_start(Stepper *s, PyObject *unused) {
-    if (!s->running || s->stop) {
+    if (s->client == NULL || s->stop) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper.start: closed");
         return NULL;
     }
@@ -185,6 +318,10 @@ static PyObject *Stepper_start(Stepper *s, PyObject *unused) {
         return NULL;
     }
     s->unfinished = 1;
+    if (!s->running) {
+        step_and_read(s);
+        Py_RETURN_NONE;
+    }
     pthread_mutex_lock(&s->lock);
     __atomic_store_n(&s->busy, 1, __ATOMIC_RELAXED);
     __atomic_store_n(&s->pending, 1, __ATOMIC_RELEASE);
@@ -203,6 +340,82 @@ static PyObject *Stepper_finish(Stepper *s, PyObject *unused) {
         pthread_cond_wait(&s->wake, &s->lock);
     pthread_mutex_unlock(&s->lock);
     Py_END_ALLOW_THREADS
+    Py_RETURN_NONE;
+}
+
+/* The watched body in `slot` once its numbers may be read (no step under way, the last read whole). */
+static Watched *readable(Stepper *s, PyObject *arg) {
+    long slot = PyLong_AsLong(arg);
+    if (slot == -1 && PyErr_Occurred())
+        return NULL;
+    if (slot < 0 || slot >= s->nwatched) {
+        PyErr_Format(PyExc_IndexError, "Stepper: no watched body in slot %ld", slot);
+        return NULL;
+    }
+    if (s->unfinished) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper: a step is under way (finish it first)");
+        return NULL;
+    }
+    if (!s->read_ok) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper: the world's state could not be read after the last step");
+        return NULL;
+    }
+    return &s->watched[slot];
+}
+
+static PyObject *floats(const double *values, int n) {
+    PyObject *t = PyTuple_New(n);
+    if (t == NULL)
+        return NULL;
+    for (int i = 0; i < n; i++) {
+        PyObject *v = PyFloat_FromDouble(values[i]);
+        if (v == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, v);
+    }
+    return t;
+}
+
+static PyObject *Stepper_joints(Stepper *s, PyObject *arg) {
+    Watched *w = readable(s, arg);
+    if (w == NULL)
+        return NULL;
+    PyObject *q = floats(w->position, w->njoints), *qd = floats(w->velocity, w->njoints);
+    PyObject *tau = floats(w->torque, w->njoints);
+    if (q == NULL || qd == NULL || tau == NULL) {
+        Py_XDECREF(q);
+        Py_XDECREF(qd);
+        Py_XDECREF(tau);
+        return NULL;
+    }
+    return Py_BuildValue("(NNN)", q, qd, tau);
+}
+
+static PyObject *Stepper_link(Stepper *s, PyObject *arg) {
+    Watched *w = readable(s, arg);
+    if (w == NULL)
+        return NULL;
+    PyObject *xyz = floats(w->frame_position, 3), *xyzw = floats(w->frame_orientation, 4);
+    if (xyz == NULL || xyzw == NULL) {
+        Py_XDECREF(xyz);
+        Py_XDECREF(xyzw);
+        return NULL;
+    }
+    return Py_BuildValue("(NN)", xyz, xyzw);
+}
+
+static PyObject *Stepper_refresh(Stepper *s, PyObject *unused) {
+    if (s->client == NULL || s->unfinished) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper.refresh: closed or a step under way");
+        return NULL;
+    }
+    s->read_ok = read_states(s);
+    if (!s->read_ok) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper.refresh: the world's state could not be read");
+        return NULL;
+    }
     Py_RETURN_NONE;
 }
 
@@ -225,6 +438,7 @@ static PyObject *Stepper_close(Stepper *s, PyObject *unused) {
     Py_BEGIN_ALLOW_THREADS
     stop_thread(s);
     Py_END_ALLOW_THREADS
+    s->client = NULL;
     Py_RETURN_NONE;
 }
 
@@ -236,8 +450,13 @@ static void Stepper_dealloc(Stepper *s) {
 }
 
 static PyMethodDef Stepper_methods[] = {
-    {"start", (PyCFunction)Stepper_start, METH_NOARGS, "start(): the next step, on the thread"},
+    {"start", (PyCFunction)Stepper_start, METH_NOARGS, "start(): the next step and its reads (on the thread, if any)"},
     {"finish", (PyCFunction)Stepper_finish, METH_NOARGS, "finish(): wait until the step started is done"},
+    {"joints", (PyCFunction)Stepper_joints, METH_O,
+     "joints(slot) -> (positions, velocities, motor torques) of the watched body, as read after the last step"},
+    {"link", (PyCFunction)Stepper_link, METH_O,
+     "link(slot) -> (xyz, quaternion xyzw) of the watched link's frame, as read after the last step"},
+    {"refresh", (PyCFunction)Stepper_refresh, METH_NOARGS, "refresh(): read the watched bodies again now"},
     {"close", (PyCFunction)Stepper_close, METH_NOARGS, "close(): end the thread (after the step under way)"},
     {NULL, NULL, 0, NULL},
 };
@@ -247,7 +466,7 @@ static PyTypeObject StepperType = {
     .tp_name = "harness.emulators._physics_step.Stepper",
     .tp_basicsize = sizeof(Stepper),
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "Steps one pybullet client on a native thread of its own.",
+    .tp_doc = "Steps one pybullet client (on a native thread of its own) and reads its watched bodies.",
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)Stepper_init,
     .tp_dealloc = (destructor)Stepper_dealloc,

@@ -54,17 +54,21 @@ from harness.scene import Scene
 #: wants its core: a lock-step tick is 0.2-0.4 ms, and waking a sleeping thread on a virtual
 #: CPU costs tens of µs (the servo cycles and the wait for the step 73 -> 57 µs a tick)
 IDLE_SPIN = 0.0005
+ARMS = (1, 2)  # the world's arms: PSM1, PSM2
 _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 
 
 class PsmWorld:
     """One pybullet DIRECT client with both arms fixed at `scene.T_world_psm(arm)`.
 
-    With `step_thread_spin` (s, see `IDLE_SPIN`) the world can step on a native thread while
-    the caller goes on (`start_step`, then `finish_step` before the next use of the world):
-    the lock-step rig runs the controller meanwhile; between steps the thread polls that long
-    for the next one before it sleeps. Without it (or if pybullet was imported before
-    `harness.emulators.pybullet_quiet`) `start_step` steps at once.
+    The world steps and then reads each arm's joint states and tool-tip frame in C
+    (`harness.emulators._physics_step.Stepper`): `joint_states` and `tool_tip` hand out those
+    numbers, pybullet's own, without a call into pybullet. With `step_thread_spin` (s, see
+    `IDLE_SPIN`) the step and its reads run on a native thread while the caller goes on
+    (`start_step`, then `finish_step` before the next use of the world): the lock-step rig
+    runs the controller meanwhile; between steps the thread polls that long for the next one
+    before it sleeps. Without it `start_step` steps at once. Whatever changes the world's
+    state between steps goes through the world (`reset_joints`), which reads it again.
     """
 
     def __init__(self, scene: Scene | None = None, *, gravity: bool = True, timestep: float = 0.001,
@@ -73,18 +77,24 @@ class PsmWorld:
         self.timestep = timestep
         self.client = p.connect(p.DIRECT)
         handle = _physics_step.take_direct_handle()
-        self._stepper = (_physics_step.Stepper(handle, step_thread_spin)
-                         if step_thread_spin is not None and handle is not None else None)
+        if handle is None:
+            p.disconnect(physicsClientId=self.client)
+            raise RuntimeError("pybullet was imported before harness.emulators.pybullet_quiet, so the PSM world "
+                               "cannot step in C: import pybullet from there")
         p.setTimeStep(timestep, physicsClientId=self.client)
         p.setGravity(0.0, 0.0, -9.81 if gravity else 0.0, physicsClientId=self.client)
         self.bodies: dict[int, int] = {}
         self.joint_indices: dict[int, list[int]] = {}
         self.tool_tip_index: dict[int, int] = {}
         with tempfile.TemporaryDirectory(prefix="ciac_psm_") as tmp:
-            for arm in (1, 2):
+            for arm in ARMS:
                 path = Path(tmp) / f"psm{arm}.urdf"
                 path.write_text(psm_urdf(f"psm{arm}"))
                 self._load(arm, str(path))
+        watch = [(self.bodies[arm], tuple(self.joint_indices[arm]), self.tool_tip_index[arm]) for arm in ARMS]
+        self._stepper = _physics_step.Stepper(handle, watch, step_thread_spin)
+        self._slot = {arm: slot for slot, arm in enumerate(ARMS)}
+        self.steps_beside = step_thread_spin is not None  # whether `start_step` returns before the step is done
 
     def _load(self, arm: int, path: str) -> None:
         T = self.scene.T_world_psm(arm)
@@ -104,30 +114,35 @@ class PsmWorld:
         self.bodies[arm] = body
         self.joint_indices[arm] = [names[n] for n in BUS_JOINTS]
 
-    def step(self) -> None:
-        p.stepSimulation(physicsClientId=self.client)
+    def joint_states(self, arm: int) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """The arm's 7 bus joints now: positions, velocities and applied motor torques."""
+        return self._stepper.joints(self._slot[arm])
 
-    @property
-    def steps_beside(self) -> bool:
-        """Whether `start_step` returns before the step is done."""
-        return self._stepper is not None
+    def tool_tip(self, arm: int) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """The arm's tool-tip link frame in the world now: position and quaternion (x, y, z, w)."""
+        return self._stepper.link(self._slot[arm])
+
+    def reset_joints(self, arm: int, values: Sequence[float]) -> None:
+        """Teleport the arm's bus joints to `values` at rest."""
+        for index, value in zip(self.joint_indices[arm], values):
+            p.resetJointState(self.bodies[arm], index, value, 0.0, physicsClientId=self.client)
+        self._stepper.refresh()
+
+    def step(self) -> None:
+        """One step, at once."""
+        self.start_step()
+        self.finish_step()
 
     def start_step(self) -> None:
         """Step, on the world's thread if it has one: nothing may use the world until `finish_step`."""
-        if self._stepper is None:
-            self.step()
-        else:
-            self._stepper.start()
+        self._stepper.start()
 
     def finish_step(self) -> None:
         """Wait for the step `start_step` began (at once if it stepped inline)."""
-        if self._stepper is not None:
-            self._stepper.finish()
+        self._stepper.finish()
 
     def close(self) -> None:
-        if self._stepper is not None:
-            self._stepper.close()
-            self._stepper = None
+        self._stepper.close()
         if self.client >= 0:
             p.disconnect(physicsClientId=self.client)
             self.client = -1
@@ -185,7 +200,6 @@ class EmulatedPsm:
         self._heartbeat_ns = round(heartbeat_period * 1e9)
         self._cid, self._body = world.client, world.bodies[arm]
         self._joints = world.joint_indices[arm]
-        self._tool_tip = world.tool_tip_index[arm]
         self._gains = ([position_gain] * 7, [velocity_gain] * 7, list(EFFORT))
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
@@ -207,13 +221,11 @@ class EmulatedPsm:
     # --- ground truth ---------------------------------------------------------------
     def true_joint_positions(self) -> np.ndarray:
         """True joint values (7: six joints, then the jaw), not what the encoders say."""
-        states = p.getJointStates(self._body, self._joints, physicsClientId=self._cid)
-        return np.array([s[0] for s in states])
+        return np.array(self.world.joint_states(self.arm)[0])
 
     def tool_pose_world(self) -> np.ndarray:
         """True 4x4 pose of the tool-tip link in the world frame, from pybullet."""
-        pos, quat = p.getLinkState(self._body, self._tool_tip, computeForwardKinematics=True,
-                                   physicsClientId=self._cid)[4:6]
+        pos, quat = self.world.tool_tip(self.arm)
         r = p.getMatrixFromQuaternion(quat)  # row-major 3x3
         return np.array(((r[0], r[1], r[2], pos[0]), (r[3], r[4], r[5], pos[1]), (r[6], r[7], r[8], pos[2]),
                          (0.0, 0.0, 0.0, 1.0)))
@@ -226,8 +238,7 @@ class EmulatedPsm:
         problem = limit_violation(values, values[6])
         if problem is not None:
             raise ValueError(f"PSM{self.arm} reset_joints: {problem[1]}")
-        for index, value in zip(self._joints, values):
-            p.resetJointState(self._body, index, value, 0.0, physicsClientId=self._cid)
+        self.world.reset_joints(self.arm, values)
         self._hold = list(values)
         self._measured = self.cable_stretch.measured(values)
         self._setpoint = list(self._measured)
@@ -246,7 +257,7 @@ class EmulatedPsm:
             self._boot_start = now
         if self.state == "BOOT" and now - self._boot_start >= self.boot_time:
             self.state = "DISABLED"
-        true, velocity, _, self._load = zip(*p.getJointStates(self._body, self._joints, physicsClientId=self._cid))
+        true, velocity, self._load = self.world.joint_states(self.arm)
         self._measured = self.cable_stretch.measured(true, self._load)
         drain(self._bus, self._decode, self._on_frame, now, self)
         if self.state == "ENABLED":

@@ -5,7 +5,8 @@ loads. A command's bad-input error must be its only line on stderr, and a dry ru
 stderr is its log, so for the import alone file descriptor 2 points at /dev/null.
 Before pybullet loads, `harness.emulators._physics_step` goes into the process's global
 symbol scope, so that pybullet's connect(DIRECT) hands it the new client's handle: the
-PSM world then steps on a thread of its own (`PsmWorld`; the C source says why and how).
+PSM world then steps and reads its arms in C, on a thread of its own where asked (`PsmWorld`;
+the C source says why and how).
 Modules of the harness import pybullet from here: `from harness.emulators.pybullet_quiet import p`.
 """
 from __future__ import annotations
