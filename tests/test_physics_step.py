@@ -18,10 +18,14 @@ TARGETS = [0.3, -0.2, 0.12, 0.4, -0.3, 0.2, 0.5]
 
 
 def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float, ...]]:
+    """Position control towards TARGETS, through the world's stepper (`beside`) or pybullet's own call."""
     for arm in (1, 2):
-        p.setJointMotorControlArray(world.bodies[arm], world.joint_indices[arm], p.POSITION_CONTROL,
-                                    targetPositions=TARGETS, positionGains=[0.1] * 7, velocityGains=[1.0] * 7,
-                                    forces=[20.0] * 7, physicsClientId=world.client)
+        if beside:
+            world.command_positions(arm, TARGETS, [0.1] * 7, [1.0] * 7, [20.0] * 7)
+        else:
+            p.setJointMotorControlArray(world.bodies[arm], world.joint_indices[arm], p.POSITION_CONTROL,
+                                        targetPositions=TARGETS, positionGains=[0.1] * 7, velocityGains=[1.0] * 7,
+                                        forces=[20.0] * 7, physicsClientId=world.client)
     for _ in range(steps):
         if beside:
             world.start_step()
@@ -32,7 +36,7 @@ def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float
             for s in p.getJointStates(world.bodies[arm], world.joint_indices[arm], physicsClientId=world.client)]
 
 
-def test_the_thread_steps_the_world_bit_for_bit_as_pybullet_does():
+def test_the_thread_commands_and_steps_the_world_bit_for_bit_as_pybullet_does():
     with PsmWorld(step_thread_spin=0.0) as threaded, PsmWorld() as inline:
         assert threaded.steps_beside and not inline.steps_beside
         moved = _joints_after(threaded, 300, beside=True)
@@ -86,7 +90,7 @@ def test_a_stepper_refuses_a_body_the_world_lacks():
     client = p.connect(p.DIRECT)  # an empty world
     try:
         with pytest.raises(ValueError, match="not in the world"):
-            _physics_step.Stepper(_physics_step.take_direct_handle(), [(0, (0, 1), 2)])
+            _physics_step.Stepper(_physics_step.take_direct_handle(), [(0, (0, 1), 2, (7, 8), (6, 7))])
     finally:
         p.disconnect(physicsClientId=client)
 

@@ -20,15 +20,20 @@
  * pybullet's getJointStates reports) and one link's frame with forward kinematics (what
  * getLinkState(..., computeForwardKinematics=True)[4:6] reports), one state request per
  * body (b3RequestActualStateCommandInit, b3GetJointState, b3GetLinkState). The tick's
- * thread then takes these numbers without a call into pybullet: 3-4 of them a tick.
+ * thread then takes these numbers without a call into pybullet: 3-4 of them a tick. The
+ * arms' motor commands (setJointMotorControlArray with POSITION_CONTROL) go the other way:
+ * the tick's thread leaves them here and the step submits them first, with the same calls.
  *
  * Python API:
  *   bind(pybullet_path)                  resolve pybullet's functions (ImportError if not there)
  *   take_direct_handle() -> int | None   the handle of the DIRECT client made last (once)
  *   Stepper(handle, watch, idle_spin=None)
- *       watch: ((body, (joint, ...), link), ...), the bodies read after every step (slots 0..)
- *       .start(): step and read, on the thread (idle_spin a float: between steps the thread
- *                 polls that many s before it sleeps) or at once (idle_spin None)
+ *       watch: ((body, (joint, ...), link, (q index, ...), (u index, ...)), ...), the bodies
+ *              read after every step (slots 0..), the indices those of getJointInfo
+ *       .command(slot, targets, position_gains, velocity_gains, forces): the body's position
+ *                 control, submitted just before the next step as setJointMotorControlArray does
+ *       .start(): command, step and read, on the thread (idle_spin a float: between steps the
+ *                 thread polls that many s before it sleeps) or at once (idle_spin None)
  *       .finish(): wait for it (GIL released); .refresh(): read again now (after a reset)
  *       .joints(slot) -> (positions, velocities, motor torques); .link(slot) -> (xyz, xyzw)
  *       .close(): end the thread
@@ -47,6 +52,8 @@ typedef void *(*submit_fn)(void *, void *);
 typedef int (*can_submit_fn)(void *);
 typedef void *(*state_request_fn)(void *, int);
 typedef int (*state_flag_fn)(void *, int);
+typedef void *(*control_init_fn)(void *, int, int);
+typedef int (*control_set_fn)(void *, int, double);
 
 /* pybullet's b3JointSensorState and b3LinkState (SharedMemoryPublic.h), as laid out there */
 typedef struct {
@@ -68,6 +75,11 @@ static state_request_fn request_state;
 static state_flag_fn with_kinematics;
 static joint_state_fn joint_state;
 static link_state_fn link_state;
+static control_init_fn control_init;
+static control_set_fn set_position, set_kp, set_velocity, set_kd, set_force;
+
+/* pybullet's POSITION_CONTROL (SharedMemoryPublic.h) */
+#define CONTROL_MODE_POSITION_VELOCITY_PD 2
 static void *last_handle;
 
 /* What pybullet's connect(DIRECT) calls (see above). Before `bind` it cannot be reached:
@@ -95,9 +107,16 @@ static PyObject *bind(PyObject *self, PyObject *arg) {
     with_kinematics = (state_flag_fn)dlsym(library, "b3RequestActualStateCommandComputeForwardKinematics");
     joint_state = (joint_state_fn)dlsym(library, "b3GetJointState");
     link_state = (link_state_fn)dlsym(library, "b3GetLinkState");
+    control_init = (control_init_fn)dlsym(library, "b3JointControlCommandInit2");
+    set_position = (control_set_fn)dlsym(library, "b3JointControlSetDesiredPosition");
+    set_kp = (control_set_fn)dlsym(library, "b3JointControlSetKp");
+    set_velocity = (control_set_fn)dlsym(library, "b3JointControlSetDesiredVelocity");
+    set_kd = (control_set_fn)dlsym(library, "b3JointControlSetKd");
+    set_force = (control_set_fn)dlsym(library, "b3JointControlSetMaximumForce");
     dlclose(library);  /* pybullet's module keeps it loaded */
     if (!real_connect || !init_step || !submit_and_wait || !can_submit || !request_state || !with_kinematics ||
-        !joint_state || !link_state || real_connect == b3ConnectPhysicsDirect) {
+        !joint_state || !link_state || !control_init || !set_position || !set_kp || !set_velocity || !set_kd ||
+        !set_force || real_connect == b3ConnectPhysicsDirect) {
         real_connect = NULL;
         PyErr_SetString(PyExc_ImportError, "pybullet's client functions were not found");
         return NULL;
@@ -121,9 +140,11 @@ static PyObject *take_direct_handle(PyObject *self, PyObject *unused) {
 /* One watched body: what is read of it after every step. */
 typedef struct {
     int body, njoints, link;
-    int joints[MAX_JOINTS];
+    int joints[MAX_JOINTS], q_index[MAX_JOINTS], u_index[MAX_JOINTS];  /* the q and u indices of getJointInfo */
     double position[MAX_JOINTS], velocity[MAX_JOINTS], torque[MAX_JOINTS];
     double frame_position[3], frame_orientation[4];
+    int commanded;  /* a motor command waits for the next step */
+    double target[MAX_JOINTS], kp[MAX_JOINTS], kd[MAX_JOINTS], force[MAX_JOINTS];
 } Watched;
 
 typedef struct {
@@ -199,8 +220,30 @@ static int read_states(Stepper *s) {
     return 1;
 }
 
-/* One step, as pybullet's stepSimulation does it, then the reads. */
+/* The motor commands given since the last step, each as pybullet's
+ * setJointMotorControlArray(POSITION_CONTROL, targetPositions, positionGains, velocityGains,
+ * forces) submits it: the desired velocity 0, one command per body. */
+static void submit_commands(Stepper *s) {
+    for (int b = 0; b < s->nwatched; b++) {
+        Watched *w = &s->watched[b];
+        if (!w->commanded || !can_submit(s->client))
+            continue;
+        void *command = control_init(s->client, w->body, CONTROL_MODE_POSITION_VELOCITY_PD);
+        for (int j = 0; j < w->njoints; j++) {
+            set_position(command, w->q_index[j], w->target[j]);
+            set_kp(command, w->u_index[j], w->kp[j]);
+            set_velocity(command, w->u_index[j], 0.0);
+            set_kd(command, w->u_index[j], w->kd[j]);
+            set_force(command, w->u_index[j], w->force[j]);
+        }
+        submit_and_wait(s->client, command);
+        w->commanded = 0;
+    }
+}
+
+/* The motor commands, one step as pybullet's stepSimulation does it, then the reads. */
 static void step_and_read(Stepper *s) {
+    submit_commands(s);
     if (can_submit(s->client))
         submit_and_wait(s->client, init_step(s->client));
     s->read_ok = read_states(s);
@@ -227,7 +270,21 @@ static void *serve(void *arg) {
     return NULL;
 }
 
-/* watch: ((body, (joint, ...), link), ...) */
+/* The ints of a tuple of `n` into `out`. */
+static int ints(PyObject *tuple, Py_ssize_t n, int *out) {
+    if (PyTuple_GET_SIZE(tuple) != n) {
+        PyErr_SetString(PyExc_ValueError, "Stepper watch: the joints and their q and u indices differ in length");
+        return -1;
+    }
+    for (Py_ssize_t j = 0; j < n; j++) {
+        out[j] = (int)PyLong_AsLong(PyTuple_GET_ITEM(tuple, j));
+        if (out[j] == -1 && PyErr_Occurred())
+            return -1;
+    }
+    return 0;
+}
+
+/* watch: ((body, (joint, ...), link, (q index, ...), (u index, ...)), ...) */
 static int parse_watch(Stepper *s, PyObject *watch) {
     PyObject *bodies = PySequence_Fast(watch, "Stepper: watch must be a sequence of (body, joints, link)");
     if (bodies == NULL)
@@ -240,9 +297,9 @@ static int parse_watch(Stepper *s, PyObject *watch) {
     }
     for (Py_ssize_t b = 0; b < n; b++) {
         Watched *w = &s->watched[b];
-        PyObject *joints;
-        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(bodies, b), "iO!i:Stepper watch", &w->body, &PyTuple_Type,
-                              &joints, &w->link)) {
+        PyObject *joints, *q_index, *u_index;
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(bodies, b), "iO!iO!O!:Stepper watch", &w->body, &PyTuple_Type,
+                              &joints, &w->link, &PyTuple_Type, &q_index, &PyTuple_Type, &u_index)) {
             Py_DECREF(bodies);
             return -1;
         }
@@ -253,12 +310,9 @@ static int parse_watch(Stepper *s, PyObject *watch) {
             return -1;
         }
         w->njoints = (int)m;
-        for (Py_ssize_t j = 0; j < m; j++) {
-            w->joints[j] = (int)PyLong_AsLong(PyTuple_GET_ITEM(joints, j));
-            if (w->joints[j] == -1 && PyErr_Occurred()) {
-                Py_DECREF(bodies);
-                return -1;
-            }
+        if (ints(joints, m, w->joints) < 0 || ints(q_index, m, w->q_index) < 0 || ints(u_index, m, w->u_index) < 0) {
+            Py_DECREF(bodies);
+            return -1;
         }
     }
     s->nwatched = (int)n;
@@ -406,6 +460,54 @@ static PyObject *Stepper_link(Stepper *s, PyObject *arg) {
     return Py_BuildValue("(NN)", xyz, xyzw);
 }
 
+/* The doubles of a sequence of exactly `n` numbers into `out`. */
+static int doubles(PyObject *values, int n, double *out, const char *what) {
+    PyObject *seq = PySequence_Fast(values, what);
+    if (seq == NULL)
+        return -1;
+    if (PySequence_Fast_GET_SIZE(seq) != n) {
+        PyErr_Format(PyExc_ValueError, "Stepper.command: %s needs %d values", what, n);
+        Py_DECREF(seq);
+        return -1;
+    }
+    for (int i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(seq);
+            return -1;
+        }
+    }
+    Py_DECREF(seq);
+    return 0;
+}
+
+static PyObject *Stepper_command(Stepper *s, PyObject *args) {
+    int slot;
+    PyObject *targets, *kp, *kd, *force;
+    if (!PyArg_ParseTuple(args, "iOOOO:command", &slot, &targets, &kp, &kd, &force))
+        return NULL;
+    if (slot < 0 || slot >= s->nwatched) {
+        PyErr_Format(PyExc_IndexError, "Stepper: no watched body in slot %d", slot);
+        return NULL;
+    }
+    if (s->unfinished) {
+        PyErr_SetString(PyExc_RuntimeError, "Stepper: a step is under way (finish it first)");
+        return NULL;
+    }
+    Watched *w = &s->watched[slot];
+    double t[MAX_JOINTS], p[MAX_JOINTS], d[MAX_JOINTS], f[MAX_JOINTS];
+    if (doubles(targets, w->njoints, t, "targets") < 0 || doubles(kp, w->njoints, p, "position gains") < 0 ||
+        doubles(kd, w->njoints, d, "velocity gains") < 0 || doubles(force, w->njoints, f, "forces") < 0)
+        return NULL;
+    size_t size = sizeof(double) * (size_t)w->njoints;
+    memcpy(w->target, t, size);
+    memcpy(w->kp, p, size);
+    memcpy(w->kd, d, size);
+    memcpy(w->force, f, size);
+    w->commanded = 1;
+    Py_RETURN_NONE;
+}
+
 static PyObject *Stepper_refresh(Stepper *s, PyObject *unused) {
     if (s->client == NULL || s->unfinished) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper.refresh: closed or a step under way");
@@ -457,6 +559,8 @@ static PyMethodDef Stepper_methods[] = {
     {"link", (PyCFunction)Stepper_link, METH_O,
      "link(slot) -> (xyz, quaternion xyzw) of the watched link's frame, as read after the last step"},
     {"refresh", (PyCFunction)Stepper_refresh, METH_NOARGS, "refresh(): read the watched bodies again now"},
+    {"command", (PyCFunction)Stepper_command, METH_VARARGS,
+     "command(slot, targets, position_gains, velocity_gains, forces): position control from the next step on"},
     {"close", (PyCFunction)Stepper_close, METH_NOARGS, "close(): end the thread (after the step under way)"},
     {NULL, NULL, 0, NULL},
 };

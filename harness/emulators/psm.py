@@ -86,12 +86,14 @@ class PsmWorld:
         self.bodies: dict[int, int] = {}
         self.joint_indices: dict[int, list[int]] = {}
         self.tool_tip_index: dict[int, int] = {}
+        self._dof_indices: dict[int, tuple[tuple[int, ...], tuple[int, ...]]] = {}
         with tempfile.TemporaryDirectory(prefix="ciac_psm_") as tmp:
             for arm in ARMS:
                 path = Path(tmp) / f"psm{arm}.urdf"
                 path.write_text(psm_urdf(f"psm{arm}"))
                 self._load(arm, str(path))
-        watch = [(self.bodies[arm], tuple(self.joint_indices[arm]), self.tool_tip_index[arm]) for arm in ARMS]
+        watch = [(self.bodies[arm], tuple(self.joint_indices[arm]), self.tool_tip_index[arm], *self._dof_indices[arm])
+                 for arm in ARMS]
         self._stepper = _physics_step.Stepper(handle, watch, step_thread_spin)
         self._slot = {arm: slot for slot, arm in enumerate(ARMS)}
         self.steps_beside = step_thread_spin is not None  # whether `start_step` returns before the step is done
@@ -101,9 +103,9 @@ class PsmWorld:
         quat = _matrix_to_quaternion(T[:3, :3])
         body = p.loadURDF(path, T[:3, 3].tolist(), quat, useFixedBase=True,
                           flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client)
-        names = {}
+        names, infos = {}, {}
         for j in range(p.getNumJoints(body, physicsClientId=self.client)):
-            info = p.getJointInfo(body, j, physicsClientId=self.client)
+            info = infos[j] = p.getJointInfo(body, j, physicsClientId=self.client)
             names[info[1].decode()] = j
             if info[12].decode() == TOOL_TIP_LINK:
                 self.tool_tip_index[arm] = j
@@ -113,6 +115,7 @@ class PsmWorld:
             p.setCollisionFilterGroupMask(body, link, 0, 0, physicsClientId=self.client)
         self.bodies[arm] = body
         self.joint_indices[arm] = [names[n] for n in BUS_JOINTS]
+        self._dof_indices[arm] = tuple(tuple(infos[j][k] for j in self.joint_indices[arm]) for k in (3, 4))  # q, u
 
     def joint_states(self, arm: int) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
         """The arm's 7 bus joints now: positions, velocities and applied motor torques."""
@@ -121,6 +124,12 @@ class PsmWorld:
     def tool_tip(self, arm: int) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """The arm's tool-tip link frame in the world now: position and quaternion (x, y, z, w)."""
         return self._stepper.link(self._slot[arm])
+
+    def command_positions(self, arm: int, targets: Sequence[float], position_gains: Sequence[float],
+                          velocity_gains: Sequence[float], forces: Sequence[float]) -> None:
+        """Position control of the arm's bus joints from the next step on (what pybullet's
+        setJointMotorControlArray with POSITION_CONTROL does, submitted just before the step)."""
+        self._stepper.command(self._slot[arm], targets, position_gains, velocity_gains, forces)
 
     def reset_joints(self, arm: int, values: Sequence[float]) -> None:
         """Teleport the arm's bus joints to `values` at rest."""
@@ -198,8 +207,6 @@ class EmulatedPsm:
         self.cable_stretch = cable_stretch or CableStretch()
         self.watchdog, self.boot_time = watchdog, boot_time
         self._heartbeat_ns = round(heartbeat_period * 1e9)
-        self._cid, self._body = world.client, world.bodies[arm]
-        self._joints = world.joint_indices[arm]
         self._gains = ([position_gain] * 7, [velocity_gain] * 7, list(EFFORT))
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
@@ -348,9 +355,7 @@ class EmulatedPsm:
             target = self._hold
         if target == self._sent_target:
             return  # pybullet keeps the last motor command: do not pay for it again
-        kp, kd, force = self._gains
-        p.setJointMotorControlArray(self._body, self._joints, p.POSITION_CONTROL, targetPositions=target,
-                                    positionGains=kp, velocityGains=kd, forces=force, physicsClientId=self._cid)
+        self.world.command_positions(self.arm, target, *self._gains)
         self._sent_target = target
 
     def _heartbeat(self, now_ns: int) -> None:
