@@ -166,6 +166,10 @@ class Rig:
         """Ground truth of the tool tip in the world (pybullet), for metrics and the display."""
         return self.emulated_psms[arm].tool_pose_world()
 
+    def tip_position(self, arm: int) -> np.ndarray:
+        """The position of `T_world_tip` alone (no rotation matrix built: asked every tick)."""
+        return np.array(self.world.tool_tip(arm)[0])
+
     def close(self) -> None:
         """The controller (its clients, buses and workers' threads), then the emulators."""
         self.resources.close()

@@ -173,7 +173,7 @@ class ReachingRun:
         return {1: hand_state(position, velocity, rotation=self._rotation), 2: self._idle_hand}
 
     def after_tick(self, now: float, tick: int, rig: Rig) -> np.ndarray:
-        self._tip = rig.T_world_tip(1)[:3, 3]
+        self._tip = rig.tip_position(1)
         if not self.operator.done:
             self.tracker.update(now, self.operator.goal_index, self._tip)
         return self._tip
