@@ -7,6 +7,8 @@ takes its poses from a `Scene`, so a scenario file can move any of them.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from pydantic import ConfigDict, Field
 
@@ -16,13 +18,18 @@ from harness.schema import FileModel
 PARKED_TIPS = {1: np.array([0.08, -0.02, 0.02]), 2: np.array([-0.02, -0.03, 0.03])}
 
 
+@lru_cache(maxsize=256)
 def pose(xyz: tuple[float, float, float], rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
-    """A 4x4 pose from a translation and fixed-axis roll, pitch, yaw (rad)."""
+    """A 4x4 pose from a translation and fixed-axis roll, pitch, yaw (rad), read-only.
+
+    Kept per (xyz, rpy): a `Scene` is frozen, and its poses are asked for at every camera
+    frame (scipy's Rotation made `ScenePoses.of_tools` cost 0.2 ms)."""
     from scipy.spatial.transform import Rotation
 
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
     T[:3, 3] = xyz
+    T.flags.writeable = False
     return T
 
 
