@@ -86,11 +86,14 @@ def test_a_reset_is_read_at_once_and_nothing_is_read_during_a_step():
         assert world.joint_states(2)[0][2] == pytest.approx(0.12, abs=1e-3)
 
 
-def test_a_stepper_refuses_a_body_the_world_lacks():
+def test_a_stepper_refuses_a_malformed_watch_and_a_body_the_world_lacks():
     client = p.connect(p.DIRECT)  # an empty world
     try:
+        handle = _physics_step.take_direct_handle()
+        with pytest.raises(ValueError, match="differ in length"):
+            _physics_step.Stepper(handle, [(0, (0, 1), 2, (7,), (6, 7))])
         with pytest.raises(ValueError, match="not in the world"):
-            _physics_step.Stepper(_physics_step.take_direct_handle(), [(0, (0, 1), 2, (7, 8), (6, 7))])
+            _physics_step.Stepper(handle, [(0, (0, 1), 2, (7, 8), (6, 7))])
     finally:
         p.disconnect(physicsClientId=client)
 

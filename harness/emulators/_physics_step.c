@@ -284,40 +284,39 @@ static int ints(PyObject *tuple, Py_ssize_t n, int *out) {
     return 0;
 }
 
-/* watch: ((body, (joint, ...), link, (q index, ...), (u index, ...)), ...) */
+/* One watched body: (body, (joint, ...), link, (q index, ...), (u index, ...)). */
+static int parse_body(Watched *w, PyObject *item) {
+    PyObject *joints, *q_index, *u_index;
+    if (!PyArg_ParseTuple(item, "iO!iO!O!:Stepper watch", &w->body, &PyTuple_Type, &joints, &w->link, &PyTuple_Type,
+                          &q_index, &PyTuple_Type, &u_index))
+        return -1;
+    Py_ssize_t m = PyTuple_GET_SIZE(joints);
+    if (m > MAX_JOINTS) {
+        PyErr_Format(PyExc_ValueError, "Stepper: at most %d joints a body", MAX_JOINTS);
+        return -1;
+    }
+    w->njoints = (int)m;
+    return ints(joints, m, w->joints) < 0 || ints(q_index, m, w->q_index) < 0 || ints(u_index, m, w->u_index) < 0
+               ? -1 : 0;
+}
+
+/* watch: a sequence of watched bodies (`parse_body`), slots 0.. in its order */
 static int parse_watch(Stepper *s, PyObject *watch) {
-    PyObject *bodies = PySequence_Fast(watch, "Stepper: watch must be a sequence of (body, joints, link)");
+    PyObject *bodies = PySequence_Fast(watch, "Stepper: watch must be a sequence of (body, joints, link, q, u)");
     if (bodies == NULL)
         return -1;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(bodies);
+    int status = 0;
     if (n > MAX_BODIES) {
         PyErr_Format(PyExc_ValueError, "Stepper: at most %d watched bodies", MAX_BODIES);
-        Py_DECREF(bodies);
-        return -1;
+        status = -1;
     }
-    for (Py_ssize_t b = 0; b < n; b++) {
-        Watched *w = &s->watched[b];
-        PyObject *joints, *q_index, *u_index;
-        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(bodies, b), "iO!iO!O!:Stepper watch", &w->body, &PyTuple_Type,
-                              &joints, &w->link, &PyTuple_Type, &q_index, &PyTuple_Type, &u_index)) {
-            Py_DECREF(bodies);
-            return -1;
-        }
-        Py_ssize_t m = PyTuple_GET_SIZE(joints);
-        if (m > MAX_JOINTS) {
-            PyErr_Format(PyExc_ValueError, "Stepper: at most %d joints a body", MAX_JOINTS);
-            Py_DECREF(bodies);
-            return -1;
-        }
-        w->njoints = (int)m;
-        if (ints(joints, m, w->joints) < 0 || ints(q_index, m, w->q_index) < 0 || ints(u_index, m, w->u_index) < 0) {
-            Py_DECREF(bodies);
-            return -1;
-        }
-    }
-    s->nwatched = (int)n;
+    for (Py_ssize_t b = 0; b < n && status == 0; b++)
+        status = parse_body(&s->watched[b], PySequence_Fast_GET_ITEM(bodies, b));
+    if (status == 0)
+        s->nwatched = (int)n;
     Py_DECREF(bodies);
-    return 0;
+    return status;
 }
 
 static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
@@ -397,11 +396,8 @@ static PyObject *Stepper_finish(Stepper *s, PyObject *unused) {
     Py_RETURN_NONE;
 }
 
-/* The watched body in `slot` once its numbers may be read (no step under way, the last read whole). */
-static Watched *readable(Stepper *s, PyObject *arg) {
-    long slot = PyLong_AsLong(arg);
-    if (slot == -1 && PyErr_Occurred())
-        return NULL;
+/* The watched body in `slot`, while no step is under way (the thread does not touch it then). */
+static Watched *idle_slot(Stepper *s, long slot) {
     if (slot < 0 || slot >= s->nwatched) {
         PyErr_Format(PyExc_IndexError, "Stepper: no watched body in slot %ld", slot);
         return NULL;
@@ -410,11 +406,20 @@ static Watched *readable(Stepper *s, PyObject *arg) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper: a step is under way (finish it first)");
         return NULL;
     }
-    if (!s->read_ok) {
+    return &s->watched[slot];
+}
+
+/* The watched body in `slot` once its numbers may be read (no step under way, the last read whole). */
+static Watched *readable(Stepper *s, PyObject *arg) {
+    long slot = PyLong_AsLong(arg);
+    if (slot == -1 && PyErr_Occurred())
+        return NULL;
+    Watched *w = idle_slot(s, slot);
+    if (w != NULL && !s->read_ok) {
         PyErr_SetString(PyExc_RuntimeError, "Stepper: the world's state could not be read after the last step");
         return NULL;
     }
-    return &s->watched[slot];
+    return w;
 }
 
 static PyObject *floats(const double *values, int n) {
@@ -486,15 +491,9 @@ static PyObject *Stepper_command(Stepper *s, PyObject *args) {
     PyObject *targets, *kp, *kd, *force;
     if (!PyArg_ParseTuple(args, "iOOOO:command", &slot, &targets, &kp, &kd, &force))
         return NULL;
-    if (slot < 0 || slot >= s->nwatched) {
-        PyErr_Format(PyExc_IndexError, "Stepper: no watched body in slot %d", slot);
+    Watched *w = idle_slot(s, slot);
+    if (w == NULL)
         return NULL;
-    }
-    if (s->unfinished) {
-        PyErr_SetString(PyExc_RuntimeError, "Stepper: a step is under way (finish it first)");
-        return NULL;
-    }
-    Watched *w = &s->watched[slot];
     double t[MAX_JOINTS], p[MAX_JOINTS], d[MAX_JOINTS], f[MAX_JOINTS];
     if (doubles(targets, w->njoints, t, "targets") < 0 || doubles(kp, w->njoints, p, "position gains") < 0 ||
         doubles(kd, w->njoints, d, "velocity gains") < 0 || doubles(force, w->njoints, f, "forces") < 0)
