@@ -25,7 +25,7 @@ import numpy as np
 from firmware_io.psm_codec import PsmCodec
 from firmware_io.sigma7 import encode_state
 from harness.emulators.psm import PsmWorld
-from harness.emulators.pybullet_quiet import p
+from harness.emulators.psm_urdf import EFFORT
 from harness.lockstep.rig import ARMS, hand_state
 
 _channel_ids = itertools.count()
@@ -87,13 +87,13 @@ def measure_floor(ticks: int = 5000, bus_interface: str = "ciac-lockstep") -> di
         world = stack.enter_context(PsmWorld())
         target = [0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.3]
 
+        gains = ([0.1] * 7, [1.0] * 7, list(EFFORT))  # the emulated firmware's
+
         def physics() -> None:
             for arm in ARMS:
-                body, joints = world.bodies[arm], world.joint_indices[arm]
-                p.getJointStates(body, joints, physicsClientId=world.client)
-                p.setJointMotorControlArray(body, joints, p.POSITION_CONTROL, targetPositions=target,
-                                            physicsClientId=world.client)
-            world.step()
+                world.joint_states(arm)
+                world.command_positions(arm, target, *gains)
+            world.step()  # the commands, the step and the reads, pybullet's own calls (in C)
 
         floor = {f"floor_{name}_us": _median_us(step, ticks) for name, step in
                  (("tcp", tcp), ("bus", bus), ("physics", physics))}
