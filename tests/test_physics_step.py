@@ -17,7 +17,7 @@ from harness.scenarios import load_scenario
 TARGETS = [0.3, -0.2, 0.12, 0.4, -0.3, 0.2, 0.5]
 
 
-def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float, ...]]:
+def _joints_after(world: PsmWorld, steps: int, beside: bool, turn: float = 0.0) -> list[tuple[float, ...]]:
     """Position control towards TARGETS, through the world's stepper (`beside`) or pybullet's own call."""
     for arm in (1, 2):
         if beside:
@@ -29,6 +29,8 @@ def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float
     for _ in range(steps):
         if beside:
             world.start_step()
+            if turn:
+                time.sleep(turn)
             world.finish_step()
         else:
             world.step()
@@ -36,12 +38,17 @@ def _joints_after(world: PsmWorld, steps: int, beside: bool) -> list[tuple[float
             for s in p.getJointStates(world.bodies[arm], world.joint_indices[arm], physicsClientId=world.client)]
 
 
-def test_the_thread_commands_and_steps_the_world_bit_for_bit_as_pybullet_does():
+@pytest.mark.parametrize("turn", [0.0, 0.002])
+def test_the_thread_commands_and_steps_the_world_bit_for_bit_as_pybullet_does(turn):
+    """Back to back, `finish_step` finds the thread asleep and steps itself; given its turn
+    (a 2 ms sleep between start and finish) the thread steps: the same world either way."""
     with PsmWorld(step_thread_spin=0.0) as threaded, PsmWorld() as inline:
         assert threaded.steps_beside and not inline.steps_beside
-        moved = _joints_after(threaded, 300, beside=True)
-        assert moved == _joints_after(inline, 300, beside=False)
-    assert abs(moved[0][0]) > 0.05  # the arm did move towards its 0.3 rad target
+        moved = _joints_after(threaded, 150, beside=True, turn=turn)
+        assert moved == _joints_after(inline, 150, beside=False)
+        stolen = threaded.stolen_steps
+    assert abs(moved[0][0]) > 0.02  # the arm did move towards its 0.3 rad target
+    assert stolen < 150 if turn else stolen > 0  # which side stepped
 
 
 def test_a_step_must_be_finished_before_the_next_starts():

@@ -34,13 +34,15 @@
  *                 control, submitted just before the next step as setJointMotorControlArray does
  *       .start(): command, step and read, on the thread (idle_spin a float: between steps the
  *                 thread polls that many s before it sleeps) or at once (idle_spin None)
- *       .finish(): wait for it (GIL released); .refresh(): read again now (after a reset)
+ *       .finish(): wait for it (GIL released), or step here if the thread has not woken for
+ *                  it yet (counted in .stolen); .refresh(): read again now (after a reset)
  *       .joints(slot) -> (positions, velocities, motor torques); .link(slot) -> (xyz, xyzw)
  *       .close(): end the thread
  * While a step runs nothing else may use that pybullet client: `finish` comes first.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <structmember.h>
 #include <dlfcn.h>
 #include <pthread.h>
 #include <string.h>
@@ -160,6 +162,7 @@ typedef struct {
     int stop;
     int unfinished;  /* started and not yet finished by the caller (kept under the GIL) */
     int read_ok;     /* the last read found every joint and link (written before `busy` drops) */
+    long stolen;     /* steps the tick's thread took itself because the thread had not woken */
     double idle_spin;  /* s the thread polls for the next step before it sleeps */
     int nwatched;
     Watched watched[MAX_BODIES];
@@ -258,8 +261,9 @@ static void *serve(void *arg) {
             pthread_cond_wait(&s->wake, &s->lock);
         if (s->stop)
             break;
-        __atomic_store_n(&s->pending, 0, __ATOMIC_RELAXED);
         pthread_mutex_unlock(&s->lock);
+        if (!__atomic_exchange_n(&s->pending, 0, __ATOMIC_ACQ_REL))
+            continue;  /* the tick's thread came for it first and stepped itself (Stepper_finish) */
         step_and_read(s);
         pthread_mutex_lock(&s->lock);
         __atomic_store_n(&s->busy, 0, __ATOMIC_RELEASE);
@@ -385,7 +389,17 @@ static PyObject *Stepper_start(Stepper *s, PyObject *unused) {
 
 static PyObject *Stepper_finish(Stepper *s, PyObject *unused) {
     s->unfinished = 0;
-    if (!s->running || spin_until(&s->busy, 0, FINISH_SPIN))  /* the step is about done: no sleep and wake */
+    if (!s->running)
+        Py_RETURN_NONE;
+    if (__atomic_exchange_n(&s->pending, 0, __ATOMIC_ACQ_REL)) {
+        /* The thread has not even woken for the step (on a busy core it can wait its turn for
+         * half a millisecond): step here, as inline, and the thread finds nothing to do. */
+        step_and_read(s);
+        __atomic_store_n(&s->busy, 0, __ATOMIC_RELEASE);
+        s->stolen += 1;
+        Py_RETURN_NONE;
+    }
+    if (spin_until(&s->busy, 0, FINISH_SPIN))  /* the step is about done: no sleep and wake */
         Py_RETURN_NONE;
     Py_BEGIN_ALLOW_THREADS
     pthread_mutex_lock(&s->lock);
@@ -564,6 +578,12 @@ static PyMethodDef Stepper_methods[] = {
     {NULL, NULL, 0, NULL},
 };
 
+static PyMemberDef Stepper_members[] = {
+    {"stolen", T_LONG, offsetof(Stepper, stolen), READONLY,
+     "steps the tick's thread took itself in `finish` because the thread had not woken for them"},
+    {NULL, 0, 0, 0, NULL},
+};
+
 static PyTypeObject StepperType = {
     PyVarObject_HEAD_INIT(NULL, 0)
     .tp_name = "harness.emulators._physics_step.Stepper",
@@ -574,6 +594,7 @@ static PyTypeObject StepperType = {
     .tp_init = (initproc)Stepper_init,
     .tp_dealloc = (destructor)Stepper_dealloc,
     .tp_methods = Stepper_methods,
+    .tp_members = Stepper_members,
 };
 
 static PyMethodDef methods[] = {

@@ -147,8 +147,14 @@ class PsmWorld:
         self._stepper.start()
 
     def finish_step(self) -> None:
-        """Wait for the step `start_step` began (at once if it stepped inline)."""
+        """Wait for the step `start_step` began (at once if it stepped inline); if the thread
+        has not woken for it yet, step here instead (`stolen_steps`): the same step either way."""
         self._stepper.finish()
+
+    @property
+    def stolen_steps(self) -> int:
+        """Steps `finish_step` took itself because the world's thread had not woken for them."""
+        return self._stepper.stolen
 
     def close(self) -> None:
         self._stepper.close()
