@@ -68,10 +68,11 @@ def test_a_stepper_needs_a_client_handle():
         _physics_step.Stepper(0, ())
 
 
-@pytest.mark.parametrize("spin", [0.0, None])
-def test_the_world_reads_after_each_step_what_pybullet_reports(spin):
+@pytest.mark.parametrize("spin, turn", [(0.0, 0.002), (0.0, 0.0), (None, 0.0)])
+def test_the_world_reads_after_each_step_what_pybullet_reports(spin, turn):
+    """Read by the thread (given its turn), by the tick stepping itself, and stepping inline."""
     with PsmWorld(step_thread_spin=spin) as world:
-        _joints_after(world, 50, beside=True)
+        _joints_after(world, 50, beside=True, turn=turn)
         for arm in (1, 2):
             body, joints = world.bodies[arm], world.joint_indices[arm]
             states = p.getJointStates(body, joints, physicsClientId=world.client)

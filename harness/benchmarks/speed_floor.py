@@ -24,8 +24,7 @@ import numpy as np
 
 from firmware_io.psm_codec import PsmCodec
 from firmware_io.sigma7 import encode_state
-from harness.emulators.psm import PsmWorld
-from harness.emulators.psm_urdf import EFFORT
+from harness.emulators.psm import PsmWorld, motor_gains
 from harness.lockstep.rig import ARMS, hand_state
 
 _channel_ids = itertools.count()
@@ -87,7 +86,7 @@ def measure_floor(ticks: int = 5000, bus_interface: str = "ciac-lockstep") -> di
         world = stack.enter_context(PsmWorld())
         target = [0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.3]
 
-        gains = ([0.1] * 7, [1.0] * 7, list(EFFORT))  # the emulated firmware's
+        gains = motor_gains()  # the emulated firmware's
 
         def physics() -> None:
             for arm in ARMS:

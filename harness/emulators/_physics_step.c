@@ -20,7 +20,7 @@
  * pybullet's getJointStates reports) and one link's frame with forward kinematics (what
  * getLinkState(..., computeForwardKinematics=True)[4:6] reports), one state request per
  * body (b3RequestActualStateCommandInit, b3GetJointState, b3GetLinkState). The tick's
- * thread then takes these numbers without a call into pybullet: 3-4 of them a tick. The
+ * thread then takes these numbers without a call into pybullet (it made 3-6 a tick). The
  * arms' motor commands (setJointMotorControlArray with POSITION_CONTROL) go the other way:
  * the tick's thread leaves them here and the step submits them first, with the same calls.
  *
@@ -79,10 +79,10 @@ static joint_state_fn joint_state;
 static link_state_fn link_state;
 static control_init_fn control_init;
 static control_set_fn set_position, set_kp, set_velocity, set_kd, set_force;
+static void *last_handle;
 
 /* pybullet's POSITION_CONTROL (SharedMemoryPublic.h) */
 #define CONTROL_MODE_POSITION_VELOCITY_PD 2
-static void *last_handle;
 
 /* What pybullet's connect(DIRECT) calls (see above). Before `bind` it cannot be reached:
  * pybullet is imported, and so bound, before any client is made. */
@@ -101,25 +101,32 @@ static PyObject *bind(PyObject *self, PyObject *arg) {
         PyErr_Format(PyExc_ImportError, "pybullet is not loaded from %s", path);
         return NULL;
     }
-    real_connect = (connect_fn)dlsym(library, "b3ConnectPhysicsDirect");
-    init_step = (init_step_fn)dlsym(library, "b3InitStepSimulationCommand");
-    submit_and_wait = (submit_fn)dlsym(library, "b3SubmitClientCommandAndWaitStatus");
-    can_submit = (can_submit_fn)dlsym(library, "b3CanSubmitCommand");
-    request_state = (state_request_fn)dlsym(library, "b3RequestActualStateCommandInit");
-    with_kinematics = (state_flag_fn)dlsym(library, "b3RequestActualStateCommandComputeForwardKinematics");
-    joint_state = (joint_state_fn)dlsym(library, "b3GetJointState");
-    link_state = (link_state_fn)dlsym(library, "b3GetLinkState");
-    control_init = (control_init_fn)dlsym(library, "b3JointControlCommandInit2");
-    set_position = (control_set_fn)dlsym(library, "b3JointControlSetDesiredPosition");
-    set_kp = (control_set_fn)dlsym(library, "b3JointControlSetKp");
-    set_velocity = (control_set_fn)dlsym(library, "b3JointControlSetDesiredVelocity");
-    set_kd = (control_set_fn)dlsym(library, "b3JointControlSetKd");
-    set_force = (control_set_fn)dlsym(library, "b3JointControlSetMaximumForce");
+    const struct {
+        const char *name;
+        void **slot;
+    } symbols[] = {
+        {"b3ConnectPhysicsDirect", (void **)&real_connect},
+        {"b3InitStepSimulationCommand", (void **)&init_step},
+        {"b3SubmitClientCommandAndWaitStatus", (void **)&submit_and_wait},
+        {"b3CanSubmitCommand", (void **)&can_submit},
+        {"b3RequestActualStateCommandInit", (void **)&request_state},
+        {"b3RequestActualStateCommandComputeForwardKinematics", (void **)&with_kinematics},
+        {"b3GetJointState", (void **)&joint_state},
+        {"b3GetLinkState", (void **)&link_state},
+        {"b3JointControlCommandInit2", (void **)&control_init},
+        {"b3JointControlSetDesiredPosition", (void **)&set_position},
+        {"b3JointControlSetKp", (void **)&set_kp},
+        {"b3JointControlSetDesiredVelocity", (void **)&set_velocity},
+        {"b3JointControlSetKd", (void **)&set_kd},
+        {"b3JointControlSetMaximumForce", (void **)&set_force},
+    };
+    int found = 1;
+    for (size_t i = 0; i < sizeof symbols / sizeof symbols[0]; i++)
+        found &= (*symbols[i].slot = dlsym(library, symbols[i].name)) != NULL;
     dlclose(library);  /* pybullet's module keeps it loaded */
-    if (!real_connect || !init_step || !submit_and_wait || !can_submit || !request_state || !with_kinematics ||
-        !joint_state || !link_state || !control_init || !set_position || !set_kp || !set_velocity || !set_kd ||
-        !set_force || real_connect == b3ConnectPhysicsDirect) {
+    if (!found || real_connect == b3ConnectPhysicsDirect) {
         real_connect = NULL;
+        init_step = NULL;  /* what Stepper checks */
         PyErr_SetString(PyExc_ImportError, "pybullet's client functions were not found");
         return NULL;
     }
@@ -155,7 +162,6 @@ typedef struct {
     pthread_t thread;
     pthread_mutex_t lock;
     pthread_cond_t wake;
-    int threaded;  /* steps on the thread (else at once, in `start`) */
     int running;   /* the thread exists */
     int pending;   /* a step asked for and not yet taken */
     int busy;      /* a step asked for and not yet done */
@@ -342,8 +348,8 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
             PyErr_SetString(PyExc_ValueError, "Stepper: a null client handle");
         return -1;
     }
-    s->threaded = spin != Py_None;
-    s->idle_spin = s->threaded ? PyFloat_AsDouble(spin) : 0.0;
+    int threaded = spin != Py_None;  /* else every step at once, in `start` */
+    s->idle_spin = threaded ? PyFloat_AsDouble(spin) : 0.0;
     if (PyErr_Occurred() || parse_watch(s, watch) < 0)
         return -1;
     s->client = client;
@@ -353,7 +359,7 @@ static int Stepper_init(Stepper *s, PyObject *args, PyObject *kwds) {
         PyErr_SetString(PyExc_ValueError, "Stepper: a watched body, joint or link is not in the world");
         return -1;
     }
-    if (!s->threaded)
+    if (!threaded)
         return 0;
     pthread_mutex_init(&s->lock, NULL);
     pthread_cond_init(&s->wake, NULL);

@@ -55,6 +55,12 @@ from harness.scene import Scene
 #: CPU costs tens of µs (the servo cycles and the wait for the step 73 -> 57 µs a tick)
 IDLE_SPIN = 0.0005
 ARMS = (1, 2)  # the world's arms: PSM1, PSM2
+
+
+def motor_gains(position_gain: float = 0.1, velocity_gain: float = 1.0) -> tuple[list[float], ...]:
+    """The firmware's position control of the 7 bus joints, as `PsmWorld.command_positions`
+    takes it: position gains, velocity gains, effort limits."""
+    return [position_gain] * 7, [velocity_gain] * 7, list(EFFORT)
 _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 
 
@@ -213,7 +219,7 @@ class EmulatedPsm:
         self.cable_stretch = cable_stretch or CableStretch()
         self.watchdog, self.boot_time = watchdog, boot_time
         self._heartbeat_ns = round(heartbeat_period * 1e9)
-        self._gains = ([position_gain] * 7, [velocity_gain] * 7, list(EFFORT))
+        self._gains = motor_gains(position_gain, velocity_gain)
         self.rejected: Counter[str] = Counter()
         self.bus_errors = 0
         self.state = "BOOT"
