@@ -216,14 +216,18 @@ class EmulatedSigma7Server:
         """Change what the link does to frames sent from now on (frames in flight keep theirs)."""
         self._line.impairment = impairment
 
-    def pump(self, now: float) -> None:
-        """Write every frame due by `now`; read and decode the force frames that came back."""
+    def pump(self, now: float, read: bool = True) -> None:
+        """Write every frame due by `now`; read and decode the force frames that came back.
+
+        `read` False skips the read, for a caller that knows nothing can have come: the
+        lock-step rig, which sees the controller's byte count and whether it closed (a
+        system call a tick saved per master: the controller renders no force)."""
         if self._conn is None or self._tx is None:
             return
         for frame in self._line.pop_due(now):
             self._tx.send(frame)
         still_open = self._tx.flush()
-        data, readable = read_available(self._conn)
+        data, readable = read_available(self._conn) if read else (b"", True)
         self.bytes_received += len(data)
         commands = self.force_decoder.feed(data) if data else []
         if self._return is not None:

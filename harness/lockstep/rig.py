@@ -141,9 +141,11 @@ class Rig:
         profile = self.profile
         t0 = perf_counter() if profile else 0.0
         for arm, server in self.servers.items():
+            client = self.clients[arm]
             server.publish(now, hands[arm])
-            server.pump(now)
-            settle(self.clients[arm], server)
+            # the master reads the link only when the controller wrote to it or closed it
+            server.pump(now, read=client.bytes_sent != server.bytes_received or client.fileno() < 0)
+            settle(client, server)
         t1 = perf_counter() if profile else 0.0
         for bus in self.impaired_buses:
             bus.pump(now)
