@@ -61,6 +61,8 @@ def motor_gains(position_gain: float = 0.1, velocity_gain: float = 1.0) -> tuple
     """The firmware's position control of the 7 bus joints, as `PsmWorld.command_positions`
     takes it: position gains, velocity gains, effort limits."""
     return [position_gain] * 7, [velocity_gain] * 7, list(EFFORT)
+
+
 _BAD_SETPOINT_REASONS = frozenset({"non_finite", "bad_length", "decode_error"})
 
 

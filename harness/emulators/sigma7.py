@@ -220,8 +220,8 @@ class EmulatedSigma7Server:
         """Write every frame due by `now`; read and decode the force frames that came back.
 
         `read` False skips the read, for a caller that knows nothing can have come: the
-        lock-step rig, which sees the controller's byte count and whether it closed (a
-        system call a tick saved per master: the controller renders no force)."""
+        lock-step rig, which sees both ends (`controller_bytes_unread`, and whether the client
+        closed): a system call a tick saved per master, since the controller renders no force."""
         if self._conn is None or self._tx is None:
             return
         for frame in self._line.pop_due(now):
@@ -309,9 +309,16 @@ def settle(client: Sigma7Client, server: EmulatedSigma7Server, timeout: float = 
     _wait_delivered(client.fileno(), server.bytes_sent, lambda: client.bytes_received, timeout)
 
 
+def controller_bytes_unread(client: Sigma7Client, server: EmulatedSigma7Server) -> bool:
+    """Whether the controller's client wrote bytes the master has not read yet (the two ends'
+    byte counts: no system call). In lock-step the master need not read its link otherwise,
+    unless the client closed it (`Rig.tick`)."""
+    return server.bytes_received != client.bytes_sent
+
+
 def settle_forces(client: Sigma7Client, server: EmulatedSigma7Server, timeout: float = 1.0) -> None:
     """Block until every force byte the client wrote is readable by (or read by) the server."""
-    if server.bytes_received == client.bytes_sent:
+    if not controller_bytes_unread(client, server):
         return
     _wait_delivered(server.fileno(), client.bytes_sent, lambda: server.bytes_received, timeout)
 

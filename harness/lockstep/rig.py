@@ -31,7 +31,7 @@ from harness.emulators.can_link import ImpairedBus
 from harness.emulators.cable_stretch import CableStretch, CableStretchConfig
 from harness.emulators.psm import IDLE_SPIN, EmulatedPsm, PsmWorld
 from harness.emulators.latency import LinkImpairment
-from harness.emulators.sigma7 import EmulatedSigma7Server, settle
+from harness.emulators.sigma7 import EmulatedSigma7Server, controller_bytes_unread, settle
 from harness.exit_status import BadInput
 from harness.jobs.pool import in_pool_worker
 from harness.lockstep.camera_link import DelayedFrames
@@ -144,7 +144,7 @@ class Rig:
             client = self.clients[arm]
             server.publish(now, hands[arm])
             # the master reads the link only when the controller wrote to it or closed it
-            server.pump(now, read=client.bytes_sent != server.bytes_received or client.fileno() < 0)
+            server.pump(now, read=controller_bytes_unread(client, server) or client.fileno() < 0)
             settle(client, server)
         t1 = perf_counter() if profile else 0.0
         for bus in self.impaired_buses:
