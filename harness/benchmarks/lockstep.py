@@ -11,7 +11,12 @@ tick goes, per part (median per tick or per job, and total s), the tick's own pa
 workers' jobs beside it (`PARTS`). Then the floor of the real parts alone
 (`harness.benchmarks.speed_floor`): loopback TCP, the joint buses and pybullet with no
 logic around them, the real-time factor that floor bounds, and the µs per tick the
-harness's and controller's Python add on top.
+harness's and controller's Python add on top. Last, `cpu`: the run's CPU time by thread and
+process per simulated second (`harness.lockstep.cpu_use`), and the real-time factor the
+machine's cores bound it to (cores / CPU s per simulated s): how near the run came to it
+says whether waiting or work holds it back. A thread that polls counts its polling: in a
+run without the camera process the world's step thread polls between steps
+(`harness.emulators.psm.IDLE_SPIN`), so there the bound is its wall time's, not its work's.
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.benchmarks.speed_floor import measure_floor
+from harness.lockstep.cpu_use import usable_cores
 from harness.lockstep.rig import TickProfile
 from harness.scenarios import load_scenario
 from harness.suture.task import SutureTask
@@ -58,6 +64,20 @@ def part_lines(table: dict[str, dict]) -> list[str]:
     lines = [f"{'part':34s} {'per':>6s} {'count':>8s} {'median us':>10s} {'total s':>9s}"]
     for label, row in table.items():
         lines.append(f"{label:34s} {row['per']:>6s} {row['count']:8d} {row['median_us']:10.1f} {row['total_s']:9.3f}")
+    return lines
+
+
+def cpu_table(profile: TickProfile, simulated_s: float) -> dict[str, dict[str, float]]:
+    """Per thread or process of the run: CPU s and ms per simulated s."""
+    return {label: {"cpu_s": seconds, "ms_per_simulated_s": 1e3 * seconds / simulated_s}
+            for label, seconds in profile.cpu.seconds.items()}
+
+
+def cpu_lines(table: dict[str, dict[str, float]]) -> list[str]:
+    """`cpu_table` as a printed table."""
+    lines = [f"{'CPU by thread or process':40s} {'CPU s':>8s} {'ms per simulated s':>19s}"]
+    for label, row in table.items():
+        lines.append(f"{label:40s} {row['cpu_s']:8.3f} {row['ms_per_simulated_s']:19.1f}")
     return lines
 
 
@@ -104,4 +124,8 @@ def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floo
         figures.update(measure_floor(floor_ticks))
         figures["logic_us_per_tick"] = result.wall_time_s / ticks * 1e6 - figures["floor_total_us"]
     figures["parts"] = parts(profile)
+    cpu = cpu_table(profile, result.sim_time_s)
+    cpu_per_s = sum(row["cpu_s"] for row in cpu.values()) / result.sim_time_s
+    figures.update(cores=usable_cores(), cpu_s_per_simulated_s=cpu_per_s,
+                   cpu_bound_real_time_factor=usable_cores() / cpu_per_s, cpu=cpu)
     return figures

@@ -28,14 +28,15 @@ def main(args: argparse.Namespace) -> int:
     import json
 
     from harness.atomic import write_atomic
-    from harness.benchmarks.lockstep import lockstep_figures, part_lines
+    from harness.benchmarks.lockstep import cpu_lines, lockstep_figures, part_lines
 
     figures = lockstep_figures(args.scenario, args.seed, args.floor_ticks, args.controller, args.skill, args.model,
                                args.time_limit)
     for key, value in figures.items():
-        if key != "parts":
+        if key not in ("parts", "cpu"):
             print(f"{key:32s} {value:.3f}" if isinstance(value, float) else f"{key:32s} {value}")
     print("\n".join(part_lines(figures["parts"])))
+    print("\n".join(cpu_lines(figures["cpu"])))
     if args.json:
         write_atomic(args.json, json.dumps(figures, indent=2).encode())
     return 0

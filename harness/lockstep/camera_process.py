@@ -42,7 +42,7 @@ from array import array
 from collections import OrderedDict, deque
 from collections.abc import Sequence
 from multiprocessing.connection import Connection
-from time import perf_counter
+from time import perf_counter, process_time
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -106,6 +106,7 @@ def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: Track
     draw_s, track_s = array("d"), array("d")
     epoch = 0
     drawn.send("ready")
+    cpu_at_ready = process_time()
 
     def track(frame: Frame, now: float | None) -> None:
         t0 = perf_counter()
@@ -143,7 +144,7 @@ def _serve(scenario: ScenarioBase, seed: int, camera: CameraModel, limits: Track
             epoch += 1
             track(kept[sequence], now)
         else:  # close
-            drawn.send((draw_s, track_s))
+            drawn.send((draw_s, track_s, process_time() - cpu_at_ready))
             return
 
 
@@ -175,6 +176,7 @@ class CameraWorker:
         self._ready: dict[int, VisionResult] = {}
         self.rewinds = 0
         self.draw_s = self.track_s = array("d")  # the child's times per frame, once closed
+        self.cpu_s = 0.0  # the child's CPU s from its ready signal to its close
         self._closed = False
         if self._drawn.recv() != "ready":  # started (its imports and textures) before the run's clock starts
             raise RuntimeError("camera process: no ready signal")
@@ -235,14 +237,15 @@ class CameraWorker:
         return ready.pop(sequence)
 
     def close(self) -> None:
-        """Stop the child (idempotent); its per-frame times stay in `draw_s` and `track_s`."""
+        """Stop the child (idempotent); its per-frame times stay in `draw_s` and `track_s`, its
+        CPU time in `cpu_s`."""
         if self._closed:
             return
         self._closed = True
         try:
             with self._lock:
                 self._jobs.send(("close",))
-            self.draw_s, self.track_s = self._drawn.recv()  # every drawn frame asked for was taken
+            self.draw_s, self.track_s, self.cpu_s = self._drawn.recv()  # every drawn frame asked for was taken
         except (EOFError, OSError, BrokenPipeError):
             pass  # the child is gone already
         self._process.join(timeout=5.0)

@@ -55,11 +55,13 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
         record_every = max(1, round(1.0 / (scenario.record_rate * scenario.period)))
         seen: V | None = None
         ticks = 0
+        timed = rig.profile
+        if timed:
+            timed.cpu.start()
         wall_start = time.perf_counter()
         if log is not None:
             log.mark(rig.clock.now(), "run_start", task.describe())
             channels.start(rig.clock.now())
-        timed = rig.profile
         while not task.done and rig.clock.now() < scenario.time_limit:
             t0 = time.perf_counter() if timed else 0.0
             now = rig.clock.advance(scenario.period)
@@ -89,6 +91,8 @@ def run_episode(scenario: ScenarioBase, task: Task[V, R], seed: int, hooks: Sequ
                 t4 = time.perf_counter()
                 timed.around(t2 - t1, t1 - t0 + t4 - t3, t4 - t0)
         end = rig.clock.now()
+        if timed:
+            timed.cpu.stop()
         events = run_events(rig)
         if log is not None:
             log.mark(end, "run_end", "operator finished" if task.done else "time limit")

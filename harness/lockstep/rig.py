@@ -36,6 +36,7 @@ from harness.exit_status import BadInput
 from harness.jobs.pool import in_pool_worker
 from harness.lockstep.camera_link import DelayedFrames
 from harness.lockstep.camera_process import CameraWorker, can_start
+from harness.lockstep.cpu_use import CAMERA_PROCESS, RunCpu
 from harness.lockstep.scenario_bench import TaskBench, in_camera, scenario_bench
 from harness.lockstep.settings import ScenarioBase
 
@@ -83,8 +84,9 @@ def aligned_hands(rig: Rig, joints: dict[int, np.ndarray]) -> dict[int, np.ndarr
 
 @dataclass
 class TickProfile:
-    """Wall time of each part of every tick, for `ciac-harness bench` (never for tests), and
-    the workers' time per job beside the tick (`workers`, when the run ends)."""
+    """Wall time of each part of every tick, for `ciac-harness bench` (never for tests), the
+    workers' time per job beside the tick (`workers`, when the run ends), and the run's CPU
+    time by thread and process (`cpu`: the episode starts and stops it around its loop)."""
 
     masters: list[float] = field(default_factory=list)
     physics: list[float] = field(default_factory=list)  # servo cycles and the step (beside: the wait for it)
@@ -95,6 +97,7 @@ class TickProfile:
     render: array = field(default_factory=lambda: array("d"))  # per frame drawn in the camera process
     detect: array = field(default_factory=lambda: array("d"))  # per frame tracked (worker thread or camera process)
     recognition: array = field(default_factory=lambda: array("d"))  # per 20 Hz sample the recogniser's worker took
+    cpu: RunCpu = field(default_factory=RunCpu)
 
     def add(self, masters: float, physics: float, controller: float) -> None:
         self.masters.append(masters)
@@ -111,6 +114,7 @@ class TickProfile:
         """The workers' times, once the run (and the camera process) has ended."""
         if camera is not None:
             self.render, self.detect = camera.draw_s, camera.track_s
+            self.cpu.add_process(CAMERA_PROCESS, camera.cpu_s)
         elif controller.vision is not None:
             self.detect = controller.vision.durations
         if controller.recognition is not None:
