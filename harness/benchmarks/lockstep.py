@@ -125,7 +125,6 @@ def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floo
         figures["logic_us_per_tick"] = result.wall_time_s / ticks * 1e6 - figures["floor_total_us"]
     figures["parts"] = parts(profile)
     cpu = cpu_table(profile, result.sim_time_s)
-    cpu_per_s = sum(row["cpu_s"] for row in cpu.values()) / result.sim_time_s
-    figures.update(cores=usable_cores(), cpu_s_per_simulated_s=cpu_per_s,
-                   cpu_bound_real_time_factor=usable_cores() / cpu_per_s, cpu=cpu)
+    cpu_per_s, cores = sum(row["cpu_s"] for row in cpu.values()) / result.sim_time_s, usable_cores()
+    figures.update(cores=cores, cpu_s_per_simulated_s=cpu_per_s, cpu_bound_real_time_factor=cores / cpu_per_s, cpu=cpu)
     return figures

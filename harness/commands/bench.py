@@ -1,5 +1,6 @@
 """`ciac-harness bench`: how fast the lock-step harness runs (`harness.benchmarks.lockstep`),
-as ratios, medians and a per-part table, printed and never compared with a threshold."""
+as ratios, medians, a per-part table and the run's CPU by thread and process, printed and
+never compared with a threshold."""
 from __future__ import annotations
 
 import argparse

@@ -56,6 +56,7 @@ class RunCpu:
         self._loop, self._threads, self._process = threading.get_ident(), _python_threads(), time.process_time()
 
     def stop(self) -> None:
+        """Called as the loop ends, while the controller's worker threads still live."""
         process = time.process_time() - self._process
         accounted = 0.0
         for ident, (name, now) in _python_threads().items():
