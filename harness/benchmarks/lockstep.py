@@ -16,7 +16,8 @@ process per simulated second (`harness.lockstep.cpu_use`), and the real-time fac
 machine's cores bound it to (cores / CPU s per simulated s): how near the run came to it
 says whether waiting or work holds it back. A thread that polls counts its polling: in a
 run without the camera process the world's step thread polls between steps
-(`harness.emulators.psm.IDLE_SPIN`), so there the bound is its wall time's, not its work's.
+(`harness.emulators.psm.IDLE_SPIN`), so there the bound is its wall time's, not its work's;
+in the camera process OpenCV's pool threads busy-wait between parallel sections.
 """
 from __future__ import annotations
 
