@@ -16,13 +16,20 @@ def _burn(cpu_s: float) -> None:
 
 def test_a_worker_threads_cpu_is_its_own_row_and_the_waiting_loop_spends_almost_none():
     go, burned, release = threading.Event(), threading.Event(), threading.Event()
-    worker = threading.Thread(target=lambda: (go.wait(), _burn(0.2), burned.set(), release.wait()), name="burner")
+
+    def burner() -> None:
+        go.wait()
+        _burn(0.2)
+        burned.set()
+        release.wait()  # alive at `stop`, as the controller's workers are until the rig closes
+
+    worker = threading.Thread(target=burner, name="burner")
     worker.start()
     cpu = RunCpu()
     cpu.start()
     go.set()
     burned.wait()  # the loop's thread blocks here: no CPU
-    cpu.stop()  # the worker is still alive, as the controller's workers are until the rig closes
+    cpu.stop()
     release.set()
     worker.join()
     assert cpu.seconds["burner thread"] >= 0.2

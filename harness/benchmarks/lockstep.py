@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.benchmarks.speed_floor import measure_floor
-from harness.lockstep.cpu_use import usable_cores
+from harness.lockstep.cpu_use import RunCpu, usable_cores
 from harness.lockstep.rig import TickProfile
 from harness.scenarios import load_scenario
 from harness.suture.task import SutureTask
@@ -68,10 +68,10 @@ def part_lines(table: dict[str, dict]) -> list[str]:
     return lines
 
 
-def cpu_table(profile: TickProfile, simulated_s: float) -> dict[str, dict[str, float]]:
+def cpu_table(cpu: RunCpu, simulated_s: float) -> dict[str, dict[str, float]]:
     """Per thread or process of the run: CPU s and ms per simulated s."""
     return {label: {"cpu_s": seconds, "ms_per_simulated_s": 1e3 * seconds / simulated_s}
-            for label, seconds in profile.cpu.seconds.items()}
+            for label, seconds in cpu.seconds.items()}
 
 
 def cpu_lines(table: dict[str, dict[str, float]]) -> list[str]:
@@ -125,7 +125,7 @@ def lockstep_figures(scenario_name: str = "target-reaching", seed: int = 1, floo
         figures.update(measure_floor(floor_ticks))
         figures["logic_us_per_tick"] = result.wall_time_s / ticks * 1e6 - figures["floor_total_us"]
     figures["parts"] = parts(profile)
-    cpu = cpu_table(profile, result.sim_time_s)
-    cpu_per_s, cores = sum(row["cpu_s"] for row in cpu.values()) / result.sim_time_s, usable_cores()
-    figures.update(cores=cores, cpu_s_per_simulated_s=cpu_per_s, cpu_bound_real_time_factor=cores / cpu_per_s, cpu=cpu)
+    cpu_per_s, cores = profile.cpu.total_s / result.sim_time_s, usable_cores()
+    figures.update(cores=cores, cpu_s_per_simulated_s=cpu_per_s, cpu_bound_real_time_factor=cores / cpu_per_s,
+                   cpu=cpu_table(profile.cpu, result.sim_time_s))
     return figures

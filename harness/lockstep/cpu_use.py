@@ -29,7 +29,7 @@ def _python_threads() -> dict[int, tuple[str, float]]:
         try:
             clock = time.pthread_getcpuclockid(thread.ident)
             clocks[thread.ident] = (thread.name, time.clock_gettime(clock))
-        except (AttributeError, OSError, TypeError):  # no such clock here, or the thread just ended
+        except (AttributeError, OSError):  # no such clock here, or the thread just ended
             continue
     return clocks
 
@@ -71,3 +71,8 @@ class RunCpu:
     def add_process(self, label: str, seconds: float) -> None:
         """CPU s a process beside this one reported for the run."""
         self.seconds[label] = seconds
+
+    @property
+    def total_s(self) -> float:
+        """CPU s of every row: the threads and the processes beside."""
+        return sum(self.seconds.values())
